@@ -1,0 +1,199 @@
+"""The ``jsph`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+__all__ = ["main"]
+
+# L1 of the book's own Fortran code on the 400-particle case, -0.4 <= x <= 0.4, t = 0.2
+BOOK_CODE_L1 = {"rho": 0.0160, "v": 0.0223, "p": 0.0188, "e": 0.0262}
+BOOK_CODE_L1_CONSISTENT = {"rho": 0.0145, "v": 0.0214, "p": 0.0171, "e": 0.0255}
+
+
+class CliError(Exception):
+    """A bad command-line value."""
+
+
+def _floats(n: int | None = None):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            vals = tuple(float(t) for t in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}")
+        if n is not None and len(vals) != n:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}")
+        return vals
+
+    return parse
+
+
+def _h(text: str):
+    if text == "adaptive":
+        return "adaptive"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--h takes a number or 'adaptive', got {text!r}")
+
+
+def _dt(text: str):
+    if text == "cfl":
+        return "cfl"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--dt takes a number or 'cfl', got {text!r}")
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", metavar="DIR", help="write HDF5 frames and figures here")
+    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--float32", action="store_true", help="single precision (default float64)")
+
+
+def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--book", action="store_true", help="the book's numerical options exactly")
+    p.add_argument("--left", type=_floats(3), metavar="RHO,U,P", help="left state")
+    p.add_argument("--right", type=_floats(3), metavar="RHO,U,P", help="right state")
+    p.add_argument("--n-left", type=int, help="particles on the left (default 320)")
+    p.add_argument("--n-right", type=int, help="particles on the right (default: equal masses)")
+    p.add_argument("--resolution", type=int, help="multiply the default particle counts by K")
+    p.add_argument("--t-end", type=float, help="end time (default 0.2)")
+    p.add_argument("--dt", type=_dt, help="fixed time step, or 'cfl'")
+    p.add_argument("--cfl", type=float, help="Courant number of the CFL rule")
+    p.add_argument("--kernel", choices=("cubic", "quintic", "wendland", "gaussian"))
+    p.add_argument("--h", type=_h, help="constant smoothing length, or 'adaptive'")
+    p.add_argument("--eta", type=float, help="h = eta m / rho for adaptive h")
+    p.add_argument("--density", choices=("summation", "continuity"))
+    p.add_argument("--alpha", type=float, help="artificial viscosity alpha")
+    p.add_argument("--beta", type=float, help="artificial viscosity beta")
+    p.add_argument("--ends", choices=("free", "fixed"), help="tube-end treatment")
+    p.add_argument("--conductivity", action=argparse.BooleanOptionalAction, default=None)
+    p.add_argument("--window", type=_floats(2), metavar="A,B", help="L1 window (-0.4,0.4)")
+    _add_run_options(p)
+
+
+def shock_tube_config(args: argparse.Namespace):
+    """The ``ShockTube`` the options describe: ``--book`` or the default, then overrides."""
+    from .scenes import shock_tube as st
+
+    cfg = st.BOOK if args.book else st.DEFAULT
+    changes = {}
+    for name in ("left", "right", "n_left", "n_right", "resolution", "t_end", "cfl", "kernel",
+                 "eta", "density", "alpha", "beta", "ends", "conductivity", "window"):
+        val = getattr(args, name)
+        if val is not None:
+            changes[name] = val
+    if args.dt is not None:
+        changes["dt"] = None if args.dt == "cfl" else args.dt
+    if args.h is not None:
+        changes["h"] = None if args.h == "adaptive" else args.h
+    changes["dtype"] = "float32" if args.float32 else "float64"
+    return cfg.replace(**changes)
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only on a terminal."""
+
+    def __init__(self, enabled: bool, label: str):
+        self.enabled = enabled and sys.stderr.isatty()
+        self.label = label
+        self.t0 = time.perf_counter()
+
+    def __call__(self, t: float, t_end: float, steps: int) -> None:
+        if not self.enabled:
+            return
+        frac = min(t / t_end, 1.0)
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(
+            f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  t={t:.4g}  steps={steps}  "
+            f"{time.perf_counter() - self.t0:.1f}s"
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def _error_table(l1: dict, ref: dict | None) -> str:
+    rows = ["| field | L1 (this run) | L1 (book's code) | ratio |", "|---|---|---|---|"]
+    for k, v in l1.items():
+        if ref:
+            rows.append(f"| {k} | {v:.5f} | {ref[k]:.4f} | {v / ref[k]:.2f} |")
+        else:
+            rows.append(f"| {k} | {v:.5f} | - | - |")
+    return "\n".join(rows)
+
+
+def cmd_shock_tube(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    from .scenes import shock_tube as st
+
+    cfg = shock_tube_config(args)
+    cfg.validate()
+    bar = Progress(not args.quiet, "shock-tube")
+    try:
+        res = st.run(cfg, out=args.out, progress=bar)
+    finally:
+        bar.close()
+    book_problem = (
+        cfg.left == st.BOOK.left
+        and cfg.right == st.BOOK.right
+        and cfg.counts() == (320, 80)
+        and cfg.t_end == 0.2
+        and tuple(cfg.window) == (-0.4, 0.4)
+    )
+    out = sys.stdout
+    scheme = "book" if args.book else "jsph default"
+    print(
+        f"shock tube ({scheme} scheme): {res['n_particles']} particles"
+        f" (+{res['n_boundary']} fixed), {res['steps']} steps to t = {res['t_end']:.4g};"
+        f" compile {res['compile_s']:.2f} s, run {res['wall_s']:.3f} s",
+        file=out,
+    )
+    print(f"L1 errors on {tuple(cfg.window)} at t = {res['t_end']:.4g}:", file=out)
+    print(_error_table(res["l1"], BOOK_CODE_L1 if book_problem else None), file=out)
+    print(f"relative change of total energy over the run: {res['energy_drift']:.2e}", file=out)
+    for kind, path in res.get("files", {}).items():
+        print(f"wrote {kind}: {path}", file=out)
+    if args.json:
+        keys = ("n_particles", "n_boundary", "steps", "t_end", "dt_min", "compile_s", "wall_s",
+                "total_s", "l1", "energy_drift", "reallocations", "config", "files")
+        print(json.dumps({k: res[k] for k in keys if k in res}), file=out)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jsph", description="jsph: differentiable SPH in JAX"
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("shock-tube", help="the 1D shock tube against the exact solution")
+    _add_shock_tube_options(p)
+    p.set_defaults(func=cmd_shock_tube)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from .exact import RiemannError
+    from .integrate import SimulationError
+
+    try:
+        return args.func(args)
+    except (ValueError, RiemannError, SimulationError, CliError) as err:
+        print(f"jsph: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,366 @@
+"""Rates, the leap-frog step, and the chunked rollout.
+
+``make_step(scene, search)`` returns a pure ``step(carry, params) -> carry`` (kick-drift-kick
+leap-frog, second order); ``scan_steps`` runs it under ``lax.scan``.  ``run`` is the host
+driver: it scans in chunks, and between chunks checks for neighbour-buffer overflow (then
+reallocates and reruns that chunk) and for non-finite fields, writes a frame and reports
+progress, so the host syncs once per chunk, never once per step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from . import neighbours as nb
+from . import physics
+from .scene import Scene
+from .state import Params, Particles
+
+__all__ = [
+    "Carry",
+    "RunResult",
+    "SimulationError",
+    "evaluate",
+    "make_step",
+    "scan_steps",
+    "initial_carry",
+    "run",
+    "total_energy",
+    "total_momentum",
+]
+
+
+class SimulationError(RuntimeError):
+    """A run that cannot give an honest answer (non-finite fields, runaway buffers)."""
+
+
+class Carry(NamedTuple):
+    """Everything the scan carries from step to step."""
+
+    particles: Particles
+    nbrs: Any
+    dt_next: Array  # the time-step rule evaluated at the current state
+    t_end: Array
+    steps: Array  # steps taken with dt > 0
+    overflow: Array  # sticky: a neighbour buffer overflowed during this chunk
+    bad_step: Array  # first step with a non-finite field, -1 if none
+    dt_min: Array  # smallest dt taken
+
+
+def _cutoff(scene: Scene, h: Array) -> Array:
+    return scene.kernel.support * jnp.max(h)
+
+
+def _smoothing_length(scene: Scene, p: Particles) -> Array:
+    if scene.h_mode == "adaptive":
+        h = physics.adaptive_h(p.m, p.rho, scene.eta, scene.dim)
+        return jnp.where(p.mobile, h, p.h)
+    return p.h
+
+
+class Forces(NamedTuple):
+    """What one evaluation of the equations gives at a state."""
+
+    pairs: physics.Pairs
+    t_ab: Array  # P_a/rho_a^2 + P_b/rho_b^2 + Pi_ab per pair
+    pressure: Array
+    rho: Array
+    h: Array
+    dv: Array
+    dt_rule: Array
+
+
+def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Forces, Any]:
+    """Density (summation form), pressure and acceleration at the state ``p``.
+
+    Returns the forces and the updated neighbour list.
+    """
+    h = _smoothing_length(scene, p)
+    nbrs = search.update(p.x, nbrs, _cutoff(scene, h))
+    pairs = physics.geometry(p.x, h, nbrs.idx, scene.kernel, scene.dim)
+    rho = p.rho
+    if scene.density == "summation":
+        rho_sum = physics.summation_density(pairs, p.m, h, scene.kernel, scene.dim)
+        rho = jnp.where(p.mobile, rho_sum, p.rho)
+    pres = scene.eos.pressure(rho, p.e)
+    c = scene.eos.sound_speed(rho, p.e)
+    t_ab = physics.pressure_term(pairs, pres, rho)
+    mu_max = jnp.zeros_like(rho)
+    if scene.viscosity:
+        pi, mu = physics.viscosity(pairs, p.v, rho, c, params)
+        t_ab = t_ab + pi
+        mu_max = jnp.max(mu, axis=1)
+    dv = jnp.where(p.mobile[:, None], physics.momentum_rate(pairs, p.m, t_ab), 0.0)
+    dt_rule = _dt_rule(scene, h, c, mu_max, dv, p.mobile, params)
+    return Forces(pairs, t_ab, pres, rho, h, dv, dt_rule), nbrs
+
+
+def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> tuple[Array, Array]:
+    """de/dt (eq. 8, plus conductivity if on) and drho/dt (eq. 7) with velocities ``v``."""
+    de = jnp.zeros_like(f.rho)
+    if scene.energy:
+        de = physics.energy_rate(f.pairs, p.m, f.t_ab, v)
+        if scene.conductivity:
+            de = de + physics.conductivity_rate(f.pairs, p.m, p.e, f.pressure, f.rho, params)
+        de = jnp.where(p.mobile, de, 0.0)
+    drho = jnp.zeros_like(f.rho)
+    if scene.density == "continuity":
+        drho = jnp.where(p.mobile, physics.continuity_rate(f.pairs, p.m, v), 0.0)
+    return de, drho
+
+
+def evaluate(scene: Scene, search, p: Particles, nbrs, params: Params):
+    """All rates at the state ``p``: particles with rho, h, dv, de, drho set, the list, dt."""
+    f, nbrs = forces(scene, search, p, nbrs, params)
+    de, drho = heating(scene, f, p, p.v, params)
+    return p._replace(rho=f.rho, h=f.h, dv=f.dv, de=de, drho=drho), nbrs, f.dt_rule
+
+
+def _dt_rule(scene, h, c, mu_max, dv, mob, params) -> Array:
+    """Monaghan's CFL rule: min(cfl h/(c + 1.2(alpha c + beta mu_max)), cfl sqrt(h/|a|))."""
+    if scene.dt is not None:
+        return jnp.asarray(scene.dt, h.dtype)
+    sig = c + 1.2 * (params.alpha * c + params.beta * mu_max) if scene.viscosity else c
+    dt_c = jnp.where(mob, h / jnp.maximum(sig, 1e-30), jnp.inf)
+    acc = jnp.sqrt(jnp.sum(dv * dv, axis=-1))
+    dt_f = jnp.where(mob, jnp.sqrt(h / jnp.maximum(acc, 1e-30)), jnp.inf)
+    return scene.cfl * jnp.minimum(jnp.min(dt_c), jnp.min(dt_f))
+
+
+def _finite(p: Particles) -> Array:
+    return jnp.all(jnp.isfinite(p.x)) & jnp.all(jnp.isfinite(p.v)) & jnp.all(
+        jnp.isfinite(p.rho)
+    ) & jnp.all(jnp.isfinite(p.e))
+
+
+def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
+    """A pure leap-frog step (drift-kick-drift) that conserves total energy exactly.
+
+    x_{n+1/2} = x_n + dt/2 v_n;  forces at x_{n+1/2} (with e, v, rho predicted to the half
+    step from the last rates);  v_{n+1} = v_n + dt a_{n+1/2};  e_{n+1} = e_n + dt de/dt,
+    with de/dt from eq. (8) evaluated with the same pair forces and the step-mean velocity
+    (v_n + v_{n+1})/2, so that the kinetic energy gained equals the internal energy lost pair
+    by pair; x_{n+1} = x_{n+1/2} + dt/2 v_{n+1}.  Second order; once t reaches t_end the step
+    leaves the state as it is.  With summation density, ``rho`` in the state is the one
+    evaluated at the last half step; ``density_at`` gives it at the current positions.
+    """
+
+    def step(carry: Carry, params: Params) -> Carry:
+        p = carry.particles
+        rem = carry.t_end - p.t
+        active = rem > 1e-12 * carry.t_end
+        dt = jnp.minimum(carry.dt_next, rem)
+        dt = jnp.where(rem - dt < 1e-6 * dt, rem, dt)  # no sliver of a last step
+        dt = jnp.where(active, dt, 0.0)
+        mob = p.mobile[:, None]
+        half = p._replace(
+            x=p.x + jnp.where(mob, 0.5 * dt * p.v, 0.0),
+            v=p.v + 0.5 * dt * p.dv,
+            e=p.e + 0.5 * dt * p.de,
+            rho=p.rho + 0.5 * dt * p.drho,
+        )
+        f, nbrs = forces(scene, search, half, carry.nbrs, params)
+        v_new = p.v + dt * f.dv
+        de, drho = heating(scene, f, half, 0.5 * (p.v + v_new), params)
+        rho_new = f.rho if scene.density == "summation" else p.rho + dt * drho
+        q = p._replace(
+            x=half.x + jnp.where(mob, 0.5 * dt * v_new, 0.0),
+            v=v_new,
+            e=p.e + dt * de,
+            rho=rho_new,
+            h=f.h,
+            dv=f.dv,
+            de=de,
+            drho=drho,
+            t=p.t + dt,
+        )
+        q = jax.tree.map(lambda a, b: jnp.where(active, a, b), q, p)
+        steps = carry.steps + active.astype(carry.steps.dtype)
+        bad = jnp.where((carry.bad_step < 0) & ~_finite(q), steps, carry.bad_step)
+        return Carry(
+            particles=q,
+            nbrs=nbrs,
+            dt_next=jnp.where(active, f.dt_rule, carry.dt_next),
+            t_end=carry.t_end,
+            steps=steps,
+            overflow=carry.overflow | nbrs.did_buffer_overflow,
+            bad_step=bad,
+            dt_min=jnp.where(active, jnp.minimum(carry.dt_min, dt), carry.dt_min),
+        )
+
+    return step
+
+
+def density_at(scene: Scene, search, p: Particles, nbrs, params: Params) -> Particles:
+    """The particles with rho (summation form) and h evaluated at their current positions."""
+    if scene.density != "summation":
+        return p
+    f, _ = forces(scene, search, p, nbrs, params)
+    return p._replace(rho=f.rho, h=f.h)
+
+
+def scan_steps(step, carry: Carry, params: Params, n_steps: int) -> Carry:
+    """``n_steps`` steps under ``lax.scan`` (pure and differentiable in ``params``)."""
+
+    def body(c, _):
+        return step(c, params), None
+
+    carry, _ = jax.lax.scan(body, carry, None, length=n_steps)
+    return carry
+
+
+def initial_carry(scene: Scene, search, particles: Particles, params: Params, t_end: float, nbrs=None) -> Carry:
+    """Allocate the neighbour list and evaluate the rates at t = 0."""
+    p = particles._replace(h=_smoothing_length(scene, particles))
+    if nbrs is None:
+        nbrs = search.allocate(p.x, float(_cutoff(scene, p.h)))
+    q, nbrs, dt_rule = _jitted(evaluate, scene, search)(p, nbrs, params)
+    dtype = p.x.dtype
+    return Carry(
+        particles=q,
+        nbrs=nbrs,
+        dt_next=dt_rule,
+        t_end=jnp.asarray(t_end, dtype),
+        steps=jnp.asarray(0, jnp.int32),
+        overflow=jnp.asarray(nbrs.did_buffer_overflow),
+        bad_step=jnp.asarray(-1, jnp.int32),
+        dt_min=jnp.asarray(jnp.inf, dtype),
+    )
+
+
+_CACHE: dict = {}
+
+
+def _jitted(fn, scene, search):
+    key = (fn.__name__, scene, search)
+    if key not in _CACHE:
+        _CACHE[key] = jax.jit(lambda p, nbrs, params: fn(scene, search, p, nbrs, params))
+    return _CACHE[key]
+
+
+def _compiled_chunk(scene, search, chunk: int, carry: Carry, params: Params):
+    """AOT-compiled chunk of ``chunk`` steps, cached per scene and argument shapes."""
+    sig = jax.tree.map(lambda a: (jnp.shape(a), jnp.result_type(a)), (carry, params))
+    key = ("chunk", scene, search, chunk, str(sig))
+    if key in _CACHE:
+        return _CACHE[key], 0.0
+    step = make_step(scene, search)
+    t0 = time.perf_counter()
+    fn = jax.jit(lambda c, prm: scan_steps(step, c, prm, chunk)).lower(carry, params).compile()
+    _CACHE[key] = fn
+    return fn, time.perf_counter() - t0
+
+
+class RunResult(NamedTuple):
+    """What ``run`` returns."""
+
+    particles: Particles  # final state
+    frames: list  # dicts of numpy arrays (x, v, rho, p, e, h) with the frame time t
+    steps: int
+    compile_s: float  # compile time of the chunked step (0 if it was cached)
+    wall_s: float  # wall time of the run, compilation excluded
+    dt_min: float
+    reallocations: int
+
+
+def frame(scene: Scene, p: Particles) -> dict:
+    """A host copy of the output fields of a state."""
+    rho, e = np.asarray(p.rho), np.asarray(p.e)
+    return {
+        "t": float(p.t),
+        "x": np.asarray(p.x),
+        "v": np.asarray(p.v),
+        "rho": rho,
+        "p": np.asarray(scene.eos.pressure(rho, e)),
+        "e": e,
+        "h": np.asarray(p.h),
+        "m": np.asarray(p.m),
+        "mobile": np.asarray(p.mobile),
+    }
+
+
+def run(
+    scene: Scene,
+    particles: Particles,
+    params: Params,
+    *,
+    t_end: float,
+    search=None,
+    chunk: int = 20,
+    max_steps: int = 1_000_000,
+    progress: Callable[[float, float, int], None] | None = None,
+    keep_frames: bool = True,
+) -> RunResult:
+    """Integrate from ``particles.t`` to ``t_end`` in chunks of ``chunk`` steps.
+
+    Raises
+    ------
+    SimulationError
+        If a field becomes non-finite (naming the step) or ``max_steps`` is exceeded.
+    """
+    if not t_end > float(particles.t):
+        raise ValueError(f"t_end must be after the start time {float(particles.t)}, got {t_end}")
+    search = nb.SortedNeighbours() if search is None else search
+    carry = initial_carry(scene, search, particles, params, t_end)
+    synced = _jitted(density_at, scene, search)
+
+    def snapshot(c: Carry) -> dict:
+        return frame(scene, synced(c.particles, c.nbrs, params))
+
+    frames = [snapshot(carry)] if keep_frames else []
+    compile_s = wall = 0.0
+    reallocations = 0
+    while float(carry.particles.t) < t_end * (1 - 1e-12):
+        fn, cs = _compiled_chunk(scene, search, chunk, carry, params)
+        compile_s += cs
+        t0 = time.perf_counter()
+        new = fn(carry, params)
+        jax.block_until_ready(new)
+        wall += time.perf_counter() - t0
+        if bool(new.overflow):  # the list was truncated: grow it and redo this chunk
+            reallocations += 1
+            if reallocations > 20:
+                raise SimulationError("neighbour buffer kept overflowing after 20 reallocations")
+            p0 = carry.particles
+            nbrs = search.grow(p0.x, new.nbrs, _cutoff(scene, p0.h))
+            carry = carry._replace(nbrs=nbrs, overflow=jnp.asarray(False))
+            continue
+        if int(new.bad_step) >= 0:
+            raise SimulationError(
+                f"non-finite field at step {int(new.bad_step)} (t in "
+                f"[{float(carry.particles.t):.6g}, {float(new.particles.t):.6g}])"
+            )
+        carry = new
+        if keep_frames:
+            frames.append(snapshot(carry))
+        if progress is not None:
+            progress(float(carry.particles.t), t_end, int(carry.steps))
+        if int(carry.steps) > max_steps:
+            raise SimulationError(f"more than max_steps={max_steps} steps before t_end={t_end}")
+    return RunResult(
+        particles=synced(carry.particles, carry.nbrs, params),
+        frames=frames,
+        steps=int(carry.steps),
+        compile_s=compile_s,
+        wall_s=wall,
+        dt_min=float(carry.dt_min),
+        reallocations=reallocations,
+    )
+
+
+def total_energy(p: Particles) -> Array:
+    """sum_a m_a (v_a^2 / 2 + e_a) over the mobile particles."""
+    ke = 0.5 * jnp.sum(p.v * p.v, axis=-1)
+    return jnp.sum(jnp.where(p.mobile, p.m * (ke + p.e), 0.0))
+
+
+def total_momentum(p: Particles) -> Array:
+    """sum_a m_a v_a over the mobile particles."""
+    return jnp.sum(jnp.where(p.mobile[:, None], p.m[:, None] * p.v, 0.0), axis=0)

@@ -1,0 +1,60 @@
+"""The static scene description: hashable, fixed at trace time, decides what is computed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from . import kernels
+from .eos import IdealGas
+
+__all__ = ["Scene", "DENSITY_FORMS", "H_MODES"]
+
+DENSITY_FORMS = ("summation", "continuity")
+H_MODES = ("constant", "adaptive")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Which equations a run integrates, and how.
+
+    Parameters
+    ----------
+    dim : spatial dimension (1, 2 or 3).
+    kernel : a ``jsph.kernels`` kernel.
+    eos : equation of state (``jsph.eos``).
+    density : ``"summation"`` (eq. 6) or ``"continuity"`` (eq. 7).
+    h_mode : ``"constant"`` or ``"adaptive"`` (h = eta (m / rho)^(1/dim), from the previous
+        density).
+    eta : smoothing-length factor for the adaptive mode.
+    energy : integrate the energy equation (eq. 8); off for barotropic fluids.
+    viscosity : Monaghan artificial viscosity (eqs. 9-11).
+    conductivity : Price (2008) artificial conductivity on the internal energy.
+    dt : a fixed time step, or None for the CFL rule.
+    cfl : Courant number of the CFL rule.
+    """
+
+    dim: int = 1
+    kernel: kernels.Kernel = field(default_factory=kernels.CubicSpline)
+    eos: IdealGas = field(default_factory=IdealGas)
+    density: str = "summation"
+    h_mode: str = "constant"
+    eta: float = 1.3
+    energy: bool = True
+    viscosity: bool = True
+    conductivity: bool = False
+    dt: float | None = None
+    cfl: float = 0.3
+
+    def __post_init__(self):
+        if self.dim not in (1, 2, 3):
+            raise ValueError(f"dim must be 1, 2 or 3, got {self.dim}")
+        if self.density not in DENSITY_FORMS:
+            raise ValueError(f"density must be one of {DENSITY_FORMS}, got {self.density!r}")
+        if self.h_mode not in H_MODES:
+            raise ValueError(f"h_mode must be one of {H_MODES}, got {self.h_mode!r}")
+        if self.dt is not None and not self.dt > 0:
+            raise ValueError(f"dt must be positive, got dt={self.dt}")
+        if not 0 < self.cfl <= 1:
+            raise ValueError(f"cfl must be in (0, 1], got cfl={self.cfl}")
+        if not self.eta > 0:
+            raise ValueError(f"eta must be positive, got eta={self.eta}")

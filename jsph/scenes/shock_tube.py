@@ -1,0 +1,260 @@
+"""The 1D shock tube of Liu & Liu (2003) and the seed paper, and any other Riemann problem.
+
+``ShockTube`` holds the user's options (initial states, resolution, scheme); ``build`` turns
+it into the three kinds of data (Scene, Particles, Params); ``run`` integrates it and
+measures L1 errors against the exact Riemann solution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import exact, integrate, kernels
+from ..eos import IdealGas
+from ..scene import DENSITY_FORMS, Scene
+from ..state import Params, Particles
+
+__all__ = ["ShockTube", "BOOK", "DEFAULT", "build", "run", "l1_errors", "FIELDS"]
+
+FIELDS = ("rho", "v", "p", "e")
+ENDS = ("free", "fixed")
+
+
+@dataclass(frozen=True)
+class ShockTube:
+    """A shock-tube problem and the scheme that solves it.
+
+    Parameters
+    ----------
+    left, right : (rho, u, p) on x < 0 and x > 0.
+    n_left, n_right : particle counts on each side; by default 320 x ``resolution`` on the
+        left and as many on the right as keep the particle masses equal.
+    length : the length of each side (the tube is [-length, length]).
+    kernel, h, density, alpha, beta, dt, ends, eta, cfl, conductivity : the scheme.  ``h`` is
+        a constant smoothing length, or None for the adaptive h = eta m / rho.  ``dt`` is a
+        fixed step or None for the CFL rule.  ``ends`` is ``"free"`` (the book's) or
+        ``"fixed"``: a layer of frozen particles in the initial state beyond each end,
+        wide enough to fill the kernel support, so the ends do not expand.
+    t_end, window : the end time and the x-range over which L1 errors are measured.
+    """
+
+    left: tuple[float, float, float] = (1.0, 0.0, 1.0)
+    right: tuple[float, float, float] = (0.25, 0.0, 0.1795)
+    n_left: int | None = None
+    n_right: int | None = None
+    resolution: int = 1
+    length: float = 0.6
+    gamma: float = 1.4
+    t_end: float = 0.2
+    kernel: str = "cubic"
+    h: float | None = 0.015
+    eta: float = 1.3
+    density: str = "summation"
+    alpha: float = 1.0
+    beta: float = 1.0
+    eps: float = 0.1
+    conductivity: bool = False
+    alpha_u: float = 1.0
+    dt: float | None = 0.005
+    cfl: float = 0.3
+    ends: str = "free"
+    window: tuple[float, float] = (-0.4, 0.4)
+    dtype: str = "float64"
+
+    def replace(self, **changes) -> ShockTube:
+        return dataclasses.replace(self, **changes)
+
+    def counts(self) -> tuple[int, int]:
+        nl = self.n_left if self.n_left is not None else 320 * self.resolution
+        if self.n_right is not None:
+            nr = self.n_right
+        else:
+            nr = max(1, round(nl * self.right[0] / self.left[0])) if self.left[0] > 0 else 0
+        return nl, nr
+
+    def validate(self) -> None:
+        """Reject bad input with a message naming the field and value (before compiling)."""
+        for side, s in (("left", self.left), ("right", self.right)):
+            if len(s) != 3:
+                raise ValueError(f"--{side} needs three values RHO,U,P, got {s!r}")
+            rho, u, p = s
+            if not (math.isfinite(rho) and rho > 0):
+                raise ValueError(f"{side} density must be positive, got rho={rho}")
+            if not (math.isfinite(p) and p > 0):
+                raise ValueError(f"{side} pressure must be positive, got p={p}")
+            if not math.isfinite(u):
+                raise ValueError(f"{side} velocity must be finite, got u={u}")
+        if not self.gamma > 1:
+            raise ValueError(f"gamma must be > 1, got gamma={self.gamma}")
+        if self.resolution < 1:
+            raise ValueError(f"resolution must be >= 1, got {self.resolution}")
+        nl, nr = self.counts()
+        for side, n in (("left", nl), ("right", nr)):
+            if n < 1:
+                raise ValueError(f"the {side} side is empty: n_{side}={n}")
+        if not self.length > 0:
+            raise ValueError(f"length must be positive, got {self.length}")
+        if not self.t_end > 0:
+            raise ValueError(f"t_end must be positive, got t_end={self.t_end}")
+        kernels.get(self.kernel)
+        if self.h is not None and not self.h > 0:
+            raise ValueError(f"smoothing length h must be positive, got h={self.h}")
+        if self.density not in DENSITY_FORMS:
+            raise ValueError(f"density must be one of {DENSITY_FORMS}, got {self.density!r}")
+        if self.ends not in ENDS:
+            raise ValueError(f"ends must be one of {ENDS}, got {self.ends!r}")
+        if self.dt is not None and not self.dt > 0:
+            raise ValueError(f"dt must be positive, got dt={self.dt}")
+        for name in ("alpha", "beta", "eps"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {name}={getattr(self, name)}")
+        a, b = self.window
+        if not a < b:
+            raise ValueError(f"window must be A,B with A < B, got {self.window}")
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be float32 or float64, got {self.dtype!r}")
+
+
+# The book's (and the seed paper's) numerical options, exactly.
+BOOK = ShockTube()
+
+# The project's default scheme (chosen by measurement; see README "Default scheme").
+DEFAULT = ShockTube(
+    kernel="cubic",
+    h=None,
+    eta=1.3,
+    dt=None,
+    cfl=0.3,
+    ends="fixed",
+)
+
+
+def _side_positions(n: int, lo: float, dx: float) -> np.ndarray:
+    return lo + dx * np.arange(n)
+
+
+def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
+    """Scene, initial particles and parameters for the problem."""
+    cfg.validate()
+    nl, nr = cfg.counts()
+    L = cfg.length
+    dxl, dxr = L / nl, L / nr
+    rl, ul, pl = cfg.left
+    rr, ur, pr = cfg.right
+    eos = IdealGas(cfg.gamma)
+    kern = kernels.get(cfg.kernel)
+    # the book's layout: left particles from -L, right particles ending at +L
+    x = [_side_positions(nl, -L, dxl), _side_positions(nr, dxr, dxr)]
+    state = [np.array([rl, ul, pl]), np.array([rr, ur, pr])]
+    count = [nl, nr]
+    mass = [rl * dxl, rr * dxr]
+    mobile = [np.ones(nl, bool), np.ones(nr, bool)]
+    if cfg.ends == "fixed":
+        h_max = cfg.h if cfg.h is not None else cfg.eta * max(dxl, dxr)
+        width = 1.5 * kern.support * h_max
+        kl, kr = math.ceil(width / dxl), math.ceil(width / dxr)
+        x = [-L - dxl * np.arange(kl, 0, -1)] + x + [L + dxr * np.arange(1, kr + 1)]
+        state = [state[0]] + state + [state[1]]
+        count = [kl] + count + [kr]
+        mass = [mass[0]] + mass + [mass[1]]
+        mobile = [np.zeros(kl, bool)] + mobile + [np.zeros(kr, bool)]
+    xs = np.concatenate(x)
+    rho = np.concatenate([np.full(n, s[0]) for n, s in zip(count, state, strict=True)])
+    u = np.concatenate([np.full(n, s[1]) for n, s in zip(count, state, strict=True)])
+    p = np.concatenate([np.full(n, s[2]) for n, s in zip(count, state, strict=True)])
+    m = np.concatenate([np.full(n, mk) for n, mk in zip(count, mass, strict=True)])
+    dtype = jnp.dtype(cfg.dtype)
+    if cfg.h is not None:
+        h = np.full(len(xs), cfg.h)
+    else:
+        h = cfg.eta * m / rho
+    particles = Particles.create(
+        x=jnp.asarray(xs, dtype),
+        v=jnp.asarray(u, dtype),
+        rho=jnp.asarray(rho, dtype),
+        e=jnp.asarray(np.asarray(eos.energy(rho, p)), dtype),
+        m=jnp.asarray(m, dtype),
+        h=jnp.asarray(h, dtype),
+        mobile=np.concatenate(mobile),
+    )
+    scene = Scene(
+        dim=1,
+        kernel=kern,
+        eos=eos,
+        density=cfg.density,
+        h_mode="constant" if cfg.h is not None else "adaptive",
+        eta=cfg.eta,
+        energy=True,
+        viscosity=True,
+        conductivity=cfg.conductivity,
+        dt=cfg.dt,
+        cfl=cfg.cfl,
+    )
+    c = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    params = Params(alpha=c(cfg.alpha), beta=c(cfg.beta), eps=c(cfg.eps), alpha_u=c(cfg.alpha_u))
+    return scene, particles, params
+
+
+def l1_errors(cfg: ShockTube, fr: dict) -> dict[str, float]:
+    """Mean |SPH - exact| of rho, v, p, e over the mobile particles inside the window."""
+    x = fr["x"][:, 0]
+    sel = fr["mobile"] & (x >= cfg.window[0]) & (x <= cfg.window[1])
+    if not sel.any():
+        raise ValueError(f"no particles inside the window {cfg.window}")
+    ex = exact.sample(x[sel], fr["t"], exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
+    ex = {k: np.asarray(v) for k, v in ex.items()}
+    ex["v"] = ex.pop("u")
+    got = {"rho": fr["rho"][sel], "v": fr["v"][sel, 0], "p": fr["p"][sel], "e": fr["e"][sel]}
+    return {k: float(np.mean(np.abs(got[k] - ex[k]))) for k in FIELDS}
+
+
+def run(cfg: ShockTube = DEFAULT, *, out=None, progress=None, quiet: bool = True) -> dict:
+    """Run the shock tube and measure it.
+
+    Returns a dict with ``n_particles`` (mobile), ``n_boundary``, ``steps``, ``t_end``,
+    ``compile_s``, ``wall_s``, ``l1`` ({rho, v, p, e}), the conservation drifts and, with
+    ``out``, the paths written.  The final frame is under the key ``"final"`` (numpy arrays).
+    """
+    t0 = time.perf_counter()
+    # exact star state first: a vacuum-generating problem fails before anything compiles
+    cfg.validate()
+    exact.star_state(cfg.left, cfg.right, cfg.gamma)
+    scene, particles, params = build(cfg)
+    res = integrate.run(scene, particles, params, t_end=cfg.t_end, progress=progress)
+    first, final = res.frames[0], res.frames[-1]
+    mob = final["mobile"]
+
+    def energy(fr):
+        return float(np.sum(fr["m"][mob] * (0.5 * fr["v"][mob, 0] ** 2 + fr["e"][mob])))
+
+    e0, e1 = energy(first), energy(final)
+    summary = {
+        "n_particles": int(mob.sum()),
+        "n_boundary": int((~mob).sum()),
+        "steps": res.steps,
+        "t_end": final["t"],
+        "dt_min": res.dt_min,
+        "compile_s": res.compile_s,
+        "wall_s": res.wall_s,
+        "total_s": time.perf_counter() - t0,
+        "l1": l1_errors(cfg, final),
+        "energy_drift": abs(e1 - e0) / abs(e0),
+        "reallocations": res.reallocations,
+        "config": dataclasses.asdict(cfg),
+        "final": final,
+        "frames": res.frames,
+    }
+    if out is not None:
+        from .. import io, plot
+
+        summary["files"] = {
+            "hdf5": str(io.write_frames(out, "shock_tube", res.frames, meta=summary)),
+            "figure": str(plot.shock_tube_figure(out, cfg, final, summary["l1"])),
+        }
+    return summary

@@ -1,0 +1,17 @@
+import jax
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+
+def pytest_addoption(parser):
+    parser.addoption("--slow", action="store_true", help="also run tests marked slow")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--slow"):
+        return
+    skip = pytest.mark.skip(reason="slow physics run: use --slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
