@@ -23,9 +23,13 @@ def _floats(n: int | None = None):
         try:
             vals = tuple(float(t) for t in text.split(","))
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"expected comma-separated numbers, got {text!r}"
+            ) from None
         if n is not None and len(vals) != n:
-            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"expected {n} comma-separated numbers, got {text!r}"
+            ) from None
         return vals
 
     return parse
@@ -37,7 +41,9 @@ def _h(text: str):
     try:
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--h takes a number or 'adaptive', got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"--h takes a number or 'adaptive', got {text!r}"
+        ) from None
 
 
 def _dt(text: str):
@@ -46,7 +52,7 @@ def _dt(text: str):
     try:
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--dt takes a number or 'cfl', got {text!r}")
+        raise argparse.ArgumentTypeError(f"--dt takes a number or 'cfl', got {text!r}") from None
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
@@ -84,8 +90,23 @@ def shock_tube_config(args: argparse.Namespace):
 
     cfg = st.BOOK if args.book else st.DEFAULT
     changes = {}
-    for name in ("left", "right", "n_left", "n_right", "resolution", "t_end", "cfl", "kernel",
-                 "eta", "density", "alpha", "beta", "ends", "conductivity", "window"):
+    for name in (
+        "left",
+        "right",
+        "n_left",
+        "n_right",
+        "resolution",
+        "t_end",
+        "cfl",
+        "kernel",
+        "eta",
+        "density",
+        "alpha",
+        "beta",
+        "ends",
+        "conductivity",
+        "window",
+    ):
         val = getattr(args, name)
         if val is not None:
             changes[name] = val
@@ -165,16 +186,27 @@ def cmd_shock_tube(args: argparse.Namespace) -> int:
     for kind, path in res.get("files", {}).items():
         print(f"wrote {kind}: {path}", file=out)
     if args.json:
-        keys = ("n_particles", "n_boundary", "steps", "t_end", "dt_min", "compile_s", "wall_s",
-                "total_s", "l1", "energy_drift", "reallocations", "config", "files")
+        keys = (
+            "n_particles",
+            "n_boundary",
+            "steps",
+            "t_end",
+            "dt_min",
+            "compile_s",
+            "wall_s",
+            "total_s",
+            "l1",
+            "energy_drift",
+            "reallocations",
+            "config",
+            "files",
+        )
         print(json.dumps({k: res[k] for k in keys if k in res}), file=out)
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="jsph", description="jsph: differentiable SPH in JAX"
-    )
+    parser = argparse.ArgumentParser(prog="jsph", description="jsph: differentiable SPH in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("shock-tube", help="the 1D shock tube against the exact solution")
     _add_shock_tube_options(p)

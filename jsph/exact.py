@@ -84,7 +84,7 @@ def star_state(left: State, right: State, gamma: float = 1.4, tol: float = 1e-14
     z = (gamma - 1.0) / (2.0 * gamma)
     p = ((cl + cr - 0.5 * (gamma - 1.0) * du) / (cl / left.p**z + cr / right.p**z)) ** (1.0 / z)
     p = max(p, 1e-12 * min(left.p, right.p))
-    for it in range(1, 200):
+    for it in range(1, 200):  # noqa: B007 - the count is returned
         fl, dl = _f(p, left, gamma)
         fr, dr = _f(p, right, gamma)
         p_new = p - (fl + fr + du) / (dl + dr)

@@ -31,6 +31,7 @@ __all__ = [
     "make_step",
     "scan_steps",
     "initial_carry",
+    "compile_chunk",
     "run",
     "total_energy",
     "total_momentum",
@@ -135,9 +136,12 @@ def _dt_rule(scene, h, c, mu_max, dv, mob, params) -> Array:
 
 
 def _finite(p: Particles) -> Array:
-    return jnp.all(jnp.isfinite(p.x)) & jnp.all(jnp.isfinite(p.v)) & jnp.all(
-        jnp.isfinite(p.rho)
-    ) & jnp.all(jnp.isfinite(p.e))
+    return (
+        jnp.all(jnp.isfinite(p.x))
+        & jnp.all(jnp.isfinite(p.v))
+        & jnp.all(jnp.isfinite(p.rho))
+        & jnp.all(jnp.isfinite(p.e))
+    )
 
 
 def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
@@ -216,7 +220,9 @@ def scan_steps(step, carry: Carry, params: Params, n_steps: int) -> Carry:
     return carry
 
 
-def initial_carry(scene: Scene, search, particles: Particles, params: Params, t_end: float, nbrs=None) -> Carry:
+def initial_carry(
+    scene: Scene, search, particles: Particles, params: Params, t_end: float, nbrs=None
+) -> Carry:
     """Allocate the neighbour list and evaluate the rates at t = 0."""
     p = particles._replace(h=_smoothing_length(scene, particles))
     if nbrs is None:
@@ -245,7 +251,7 @@ def _jitted(fn, scene, search):
     return _CACHE[key]
 
 
-def _compiled_chunk(scene, search, chunk: int, carry: Carry, params: Params):
+def compile_chunk(scene, search, chunk: int, carry: Carry, params: Params):
     """AOT-compiled chunk of ``chunk`` steps, cached per scene and argument shapes."""
     sig = jax.tree.map(lambda a: (jnp.shape(a), jnp.result_type(a)), (carry, params))
     key = ("chunk", scene, search, chunk, str(sig))
@@ -307,8 +313,14 @@ def run(
     """
     if not t_end > float(particles.t):
         raise ValueError(f"t_end must be after the start time {float(particles.t)}, got {t_end}")
+    particles.validate()
     search = nb.SortedNeighbours() if search is None else search
     carry = initial_carry(scene, search, particles, params, t_end)
+    reallocations = 0
+    while bool(carry.overflow):  # the t = 0 rates were computed from a truncated list
+        reallocations += 1
+        nbrs = search.grow(carry.particles.x, carry.nbrs, _cutoff(scene, carry.particles.h))
+        carry = initial_carry(scene, search, particles, params, t_end, nbrs)
     synced = _jitted(density_at, scene, search)
 
     def snapshot(c: Carry) -> dict:
@@ -316,9 +328,8 @@ def run(
 
     frames = [snapshot(carry)] if keep_frames else []
     compile_s = wall = 0.0
-    reallocations = 0
     while float(carry.particles.t) < t_end * (1 - 1e-12):
-        fn, cs = _compiled_chunk(scene, search, chunk, carry, params)
+        fn, cs = compile_chunk(scene, search, chunk, carry, params)
         compile_s += cs
         t0 = time.perf_counter()
         new = fn(carry, params)

@@ -87,9 +87,7 @@ def pressure_term(pairs: Pairs, p: Array, rho: Array) -> Array:
     return q[:, None] + gather(q, pairs.j)
 
 
-def viscosity(
-    pairs: Pairs, v: Array, rho: Array, c: Array, params: Params
-) -> tuple[Array, Array]:
+def viscosity(pairs: Pairs, v: Array, rho: Array, c: Array, params: Params) -> tuple[Array, Array]:
     """Monaghan artificial viscosity Pi_ab and the pair's |phi_ab| (for the time step).
 
     phi_ab = h_ab v_ab.x_ab / (r_ab^2 + (eps h_ab)^2)              # eq. (10)

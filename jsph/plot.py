@@ -50,9 +50,7 @@ def shock_tube_figure(out, cfg, fr: dict, l1: dict, name: str = "shock_tube") ->
     shock_tube_axes(axes, cfg, fr, l1)
     axes[0, 0].legend(fontsize=8)
     nmob = int(fr["mobile"].sum())
-    fig.suptitle(
-        f"Shock tube, {nmob} particles, t = {fr['t']:.3g}; shaded: L1 window {cfg.window}"
-    )
+    fig.suptitle(f"Shock tube, {nmob} particles, t = {fr['t']:.3g}; shaded: L1 window {cfg.window}")
     path = out / f"{name}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 __all__ = ["Particles", "Params"]
@@ -37,6 +38,40 @@ class Particles(NamedTuple):
     @property
     def dim(self) -> int:
         return self.x.shape[1]
+
+    def validate(self) -> None:
+        """Reject unphysical or inconsistent state on the host, before anything compiles.
+
+        Raises ``ValueError`` naming the field, the first bad particle and its value.
+        """
+        n = self.x.shape[0]
+        if n == 0:
+            raise ValueError("no particles")
+        for name in ("v", "rho", "e", "m", "h", "mobile"):
+            a = getattr(self, name)
+            if a.shape[0] != n:
+                raise ValueError(f"{name} has {a.shape[0]} entries but x has {n} particles")
+        for name in ("x", "v", "rho", "e", "m", "h"):
+            a = np.asarray(getattr(self, name))
+            bad = ~np.isfinite(a.reshape(n, -1)).all(axis=1)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise ValueError(f"{name} is not finite at particle {i}: {a[i]}")
+        for name in ("rho", "m", "h"):
+            a = np.asarray(getattr(self, name))
+            if (a <= 0).any():
+                i = int(np.argmax(a <= 0))
+                raise ValueError(f"{name} must be positive, got {name}={a[i]} at particle {i}")
+        e = np.asarray(self.e)
+        if (e < 0).any():
+            i = int(np.argmax(e < 0))
+            raise ValueError(f"e must be non-negative, got e={e[i]} at particle {i}")
+        if self.dim == 1:
+            xs = np.sort(np.asarray(self.x[:, 0]))
+            gap = np.diff(xs)
+            if (gap <= 0).any():
+                i = int(np.argmax(gap <= 0))
+                raise ValueError(f"overlapping particles: two particles at x={xs[i]}")
 
     @classmethod
     def create(cls, *, x, v, rho, e, m, h, mobile=None, t=0.0) -> Particles:

@@ -126,9 +126,9 @@ BOOK = ShockTube()
 
 # The project's default scheme (chosen by measurement; see README "Default scheme").
 DEFAULT = ShockTube(
-    kernel="cubic",
+    kernel="quintic",
     h=None,
-    eta=1.3,
+    eta=1.0,
     dt=None,
     cfl=0.3,
     ends="fixed",

@@ -1,0 +1,87 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jsph import cli, io
+
+
+def run_cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "jsph", *args], capture_output=True, text=True, timeout=600
+    )
+
+
+def test_shock_tube_json_and_outputs(tmp_path):
+    r = run_cli("shock-tube", "--book", "--out", str(tmp_path), "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("n_particles", "steps", "t_end", "compile_s", "wall_s", "l1"):
+        assert key in summary
+    assert summary["n_particles"] == 400 and summary["steps"] == 40
+    assert set(summary["l1"]) == {"rho", "v", "p", "e"}
+    assert "| rho |" in r.stdout  # the error table
+    data = io.read_frames(tmp_path / "shock_tube.h5")
+    f = data["t"].shape[0]
+    assert data["x"].shape == (f, 400, 1) and data["rho"].shape == (f, 400)
+    assert data["t"][-1] == pytest.approx(0.2)
+    assert data["summary"]["l1"] == summary["l1"]
+    # the last frame's fields are those the L1 was measured on
+    from jsph.scenes import shock_tube as st
+
+    fr = {k: data[k][-1] for k in ("x", "v", "rho", "p", "e")}
+    fr.update(t=data["t"][-1], mobile=data["mobile"].astype(bool))
+    l1 = st.l1_errors(st.BOOK, fr)
+    assert l1 == pytest.approx(summary["l1"], rel=1e-12)
+    assert (tmp_path / "shock_tube.png").stat().st_size > 10_000
+
+
+def test_bad_input_gives_one_line_and_no_traceback():
+    r = run_cli("shock-tube", "--left=1,0,-1", "--quiet")
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert r.stderr.strip() == "jsph: error: left pressure must be positive, got p=-1.0"
+
+
+def test_options_override_the_default():
+    args = cli.build_parser().parse_args(
+        [
+            "shock-tube",
+            "--left=2,-0.5,3",
+            "--window=-0.3,0.5",
+            "--kernel",
+            "wendland",
+            "--h",
+            "0.02",
+            "--dt",
+            "0.001",
+            "--density",
+            "continuity",
+            "--alpha",
+            "0.5",
+            "--beta",
+            "2",
+            "--n-left",
+            "100",
+            "--n-right",
+            "50",
+            "--t-end",
+            "0.1",
+        ]
+    )
+    cfg = cli.shock_tube_config(args)
+    assert cfg.left == (2.0, -0.5, 3.0) and cfg.window == (-0.3, 0.5)
+    assert (cfg.kernel, cfg.h, cfg.dt, cfg.density) == ("wendland", 0.02, 0.001, "continuity")
+    assert (cfg.alpha, cfg.beta, cfg.n_left, cfg.n_right, cfg.t_end) == (0.5, 2.0, 100, 50, 0.1)
+    book = cli.shock_tube_config(cli.build_parser().parse_args(["shock-tube", "--book"]))
+    assert (book.kernel, book.h, book.dt, book.ends) == ("cubic", 0.015, 0.005, "free")
+
+
+def test_python_api_matches_cli_defaults():
+    from jsph.scenes import shock_tube as st
+
+    cfg = cli.shock_tube_config(cli.build_parser().parse_args(["shock-tube"]))
+    assert cfg == st.DEFAULT
+    assert np.isfinite(st.run(cfg.replace(t_end=0.01))["l1"]["rho"])

@@ -1,0 +1,171 @@
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jsph import integrate, physics
+from jsph.neighbours import SortedNeighbours
+from jsph.scenes import shock_tube as st
+
+# L1 of the book's Fortran code on this case (all fields at t = 0.2), shared/validation
+BOOK_CODE = {"rho": 0.0160, "v": 0.0223, "p": 0.0188, "e": 0.0262}
+# the same taken at consistent times: the default must beat these by 25 %
+BOOK_CONSISTENT = {"rho": 0.0145, "v": 0.0214, "p": 0.0171, "e": 0.0255}
+
+
+@pytest.fixture(scope="module")
+def book():
+    return st.run(st.BOOK)
+
+
+@pytest.fixture(scope="module")
+def default():
+    return st.run(st.DEFAULT)
+
+
+def test_book_layout_is_the_books():
+    scene, p, params = st.build(st.BOOK)
+    x = np.asarray(p.x[:, 0])
+    assert p.n == 400 and scene.dt == 0.005 and scene.kernel.name == "cubic"
+    np.testing.assert_allclose(np.asarray(p.m), 0.001875)
+    np.testing.assert_allclose(np.diff(x[:320]), 0.001875)
+    np.testing.assert_allclose(np.diff(x[320:]), 0.0075)
+    assert x[0] == pytest.approx(-0.6) and x[-1] == pytest.approx(0.6)
+    np.testing.assert_allclose(np.asarray(p.e[:320]), 2.5)
+    np.testing.assert_allclose(np.asarray(p.e[320:]), 1.795)
+
+
+def test_book_reproduces_the_books_code(book):
+    assert book["steps"] == 40
+    for k, ref in BOOK_CODE.items():
+        assert 0.6 * ref <= book["l1"][k] <= 1.2 * ref, (k, book["l1"][k], ref)
+
+
+def test_default_beats_the_book_by_a_quarter(default):
+    for k, ref in BOOK_CONSISTENT.items():
+        assert default["l1"][k] <= 0.75 * ref + 1e-12, (k, default["l1"][k], ref)
+
+
+@pytest.mark.parametrize("which", ["book", "default"])
+def test_energy_and_mass_conserved(which, request):
+    res = request.getfixturevalue(which)
+    first, final = res["frames"][0], res["frames"][-1]
+    assert np.sum(first["m"]) == np.sum(final["m"])  # mass: exact, masses never change
+    assert res["energy_drift"] < 1e-4
+
+
+def test_book_momentum_conserved_to_roundoff(book):
+    # free ends: no external force, so total momentum stays at its initial value, zero
+    final = book["frames"][-1]
+    mom = np.sum(final["m"] * final["v"][:, 0])
+    scale = np.sum(final["m"] * np.abs(final["v"][:, 0]))
+    assert abs(mom) < 1e-12 * scale
+
+
+def test_default_momentum_pairwise_and_wall_impulse(default):
+    scene, p, params = st.build(st.DEFAULT)
+    # pair forces are antisymmetric: summed over every particle, fixed ones included, zero
+    search = SortedNeighbours()
+    nbrs = search.allocate(p.x, float(scene.kernel.support * jnp.max(p.h)))
+    carry = integrate.initial_carry(scene, search, p, params, 0.2, nbrs)
+    q = carry.particles
+    h = q.h
+    pairs = physics.geometry(q.x, h, carry.nbrs.idx, scene.kernel, 1)
+    rho = physics.summation_density(pairs, q.m, h, scene.kernel, 1)
+    rho = jnp.where(q.mobile, rho, q.rho)
+    pres = scene.eos.pressure(rho, q.e)
+    a = physics.momentum_rate(pairs, q.m, physics.pressure_term(pairs, pres, rho))
+    total = float(jnp.sum(q.m * a[:, 0]))
+    assert abs(total) < 1e-12 * float(jnp.sum(q.m * jnp.abs(a[:, 0])))
+    # the fixed ends hold the initial pressures, so the fluid gains (p_L - p_R) t of momentum
+    final = default["frames"][-1]
+    mob = final["mobile"]
+    mom = np.sum(final["m"][mob] * final["v"][mob, 0])
+    expected = (st.DEFAULT.left[2] - st.DEFAULT.right[2]) * 0.2
+    assert mom == pytest.approx(expected, rel=1e-3)
+
+
+def test_scan_equals_step_by_step():
+    cfg = st.DEFAULT.replace(t_end=0.02)
+    scene, p, params = st.build(cfg)
+    search = SortedNeighbours()
+    carry0 = integrate.initial_carry(scene, search, p, params, cfg.t_end)
+    step = jax.jit(integrate.make_step(scene, search))
+    c = carry0
+    for _ in range(30):
+        c = step(c, params)
+    s = jax.jit(
+        lambda c0, prm: integrate.scan_steps(integrate.make_step(scene, search), c0, prm, 30)
+    )(carry0, params)
+    assert int(s.steps) == int(c.steps) == 30
+    for name in ("x", "v", "rho", "e"):
+        np.testing.assert_allclose(
+            getattr(s.particles, name), getattr(c.particles, name), rtol=1e-13, atol=1e-15
+        )
+
+
+def test_float32_runs_and_stays_close(default):
+    res = st.run(st.DEFAULT.replace(dtype="float32"))
+    assert res["final"]["x"].dtype == np.float32
+    for k in st.FIELDS:
+        assert res["l1"][k] == pytest.approx(default["l1"][k], rel=0.05, abs=2e-4)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(left=(0.0, 0.0, 1.0)), "left density must be positive"),
+        (dict(right=(0.25, 0.0, -0.1)), "right pressure must be positive"),
+        (dict(gamma=1.0), "gamma must be > 1"),
+        (dict(n_right=0), "the right side is empty"),
+        (dict(h=0.0), "smoothing length h must be positive"),
+        (dict(window=(0.4, -0.4)), "window"),
+        (dict(kernel="box"), "unknown kernel"),
+    ],
+)
+def test_invalid_input_rejected(change, message):
+    with pytest.raises(ValueError, match=message):
+        st.run(st.DEFAULT.replace(**change))
+
+
+def test_non_positive_mass_rejected_before_compiling():
+    scene, p, params = st.build(st.BOOK)
+    bad = p._replace(m=p.m.at[7].set(-1.0))
+    with pytest.raises(ValueError, match="m must be positive, got m=-1.0 at particle 7"):
+        integrate.run(scene, bad, params, t_end=0.2)
+
+
+def test_overlapping_particles_rejected():
+    scene, p, params = st.build(st.BOOK)
+    bad = p._replace(x=p.x.at[3].set(p.x[4]))
+    with pytest.raises(ValueError, match="overlapping particles"):
+        integrate.run(scene, bad, params, t_end=0.2)
+
+
+def test_overflow_reallocates_and_matches():
+    """A run whose neighbour buffer overflows gives the result of one sized large enough."""
+    cfg = st.DEFAULT.replace(t_end=0.05)
+    scene, p, params = st.build(cfg)
+
+    class Tight(SortedNeighbours):
+        def allocate(self, x, cutoff, extra_capacity=0):
+            return self._build(jnp.asarray(x), cutoff, 3)  # far too small
+
+    tight = Tight()
+    a = integrate.run(scene, p, params, t_end=cfg.t_end, search=tight)
+    b = integrate.run(scene, p, params, t_end=cfg.t_end)
+    assert a.reallocations >= 1 and b.reallocations == 0
+    np.testing.assert_allclose(a.particles.rho, b.particles.rho, rtol=1e-12)
+    np.testing.assert_allclose(a.particles.x, b.particles.x, rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_convergence_default():
+    """L1(rho) falls at every doubling of the particle count (same 4:1 spacing ratio)."""
+    l1 = [st.run(st.DEFAULT.replace(resolution=k))["l1"]["rho"] for k in (1, 2, 4, 8)]
+    for coarse, fine in zip(l1, l1[1:], strict=False):
+        assert fine < coarse
+    order = math.log2(l1[0] / l1[-1]) / 3
+    assert order > 0.7, (l1, order)
