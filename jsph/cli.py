@@ -205,12 +205,147 @@ def cmd_shock_tube(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibration_progress(enabled: bool):
+    bar = Progress(enabled, "calibrate")
+
+    def report(it: int, n: int, loss: float) -> None:
+        bar(it, n, it)
+        if bar.enabled:
+            sys.stderr.write(f"  loss={loss:.4g}")
+
+    report.close = bar.close
+    return report
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    from . import calibrate as cal
+
+    cfg = shock_tube_config(args)
+    cfg.validate()
+    for name in ("iterations",):
+        if getattr(args, name) < 1:
+            raise CliError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    bar = _calibration_progress(not args.quiet)
+    try:
+        res = cal.calibrate(
+            cfg,
+            iterations=args.iterations,
+            optimizer=args.optimizer,
+            learning_rate=args.lr,
+            heldout=not args.no_heldout,
+            check_points=() if args.no_grad_check else ((1.0, 1.0), (0.6, 1.4), (0.8, 0.6)),
+            eps=args.eps,
+            out=args.out,
+            progress=bar,
+        )
+    finally:
+        bar.close()
+    p0, p1 = res["params_initial"], res["params_final"]
+    print(
+        f"calibrated alpha, beta: ({p0['alpha']:.4g}, {p0['beta']:.4g}) -> "
+        f"({p1['alpha']:.4g}, {p1['beta']:.4g}) in {res['iterations']} iterations, "
+        f"loss {res['loss_initial']:.4g} -> {res['loss_final']:.4g}"
+    )
+    print("| field | L1 before | L1 after | change |")
+    print("|---|---|---|---|")
+    for k, v in res["l1_initial"].items():
+        w = res["l1_final"][k]
+        print(f"| {k} | {v:.5f} | {w:.5f} | {100 * (w / v - 1):+.1f} % |")
+    if "grad_check" in res:
+        g = res["grad_check"]
+        print(
+            f"gradient check: max relative error {g['max_rel_err']:.2e} at "
+            f"{len(g['points'])} points (central differences, eps={g['eps']:g})"
+        )
+    for row in res.get("heldout", []):
+        d, c = row["l1_default"], row["l1_calibrated"]
+        print(
+            f"held out {row['problem']}: L1 rho {d['rho']:.5f} -> {c['rho']:.5f}, "
+            f"v {d['v']:.5f} -> {c['v']:.5f}"
+        )
+    for kind, path in res.get("files", {}).items():
+        print(f"wrote {kind}: {path}")
+    print(
+        f"reproduce: jsph shock-tube --alpha {p1['alpha']:.6g} --beta {p1['beta']:.6g}"
+        + (" --book" if args.book else "")
+    )
+    if args.json:
+        print(json.dumps(res))
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    import numpy as np
+
+    from . import calibrate as cal
+    from . import plot
+
+    cfg = shock_tube_config(args)
+    cfg.validate()
+    a0, a1, na = args.alphas
+    b0, b1, nb = args.betas
+    if not (0 <= a0 < a1 and 0 <= b0 < b1 and na >= 2 and nb >= 2):
+        raise CliError("--alphas/--betas take LO,HI,N with 0 <= LO < HI and N >= 2")
+    rollout = cal.prepare(cfg.replace(alpha=a0, beta=b0))
+    sw = cal.sweep(rollout, np.linspace(a0, a1, int(na)), np.linspace(b0, b1, int(nb)))
+    n_bad = int(sw["diverged"].sum())
+    if n_bad == sw["rho"].size:
+        raise CliError("every grid point diverged (non-finite fields)")
+    i = np.unravel_index(np.nanargmin(sw["rho"]), sw["rho"].shape)
+    print(
+        f"{sw['alpha'].size} runs: batched (vmap) {sw['t_batched']:.2f} s, sequential loop "
+        f"{sw['t_loop']:.2f} s, ratio {sw['speedup']:.2f}"
+    )
+    if n_bad:
+        print(f"{n_bad} grid points diverged (non-finite fields; blank in the heat map)")
+    print(
+        f"lowest L1(rho) {sw['rho'][i]:.5f} at alpha={sw['alpha'][i]:.3g}, beta={sw['beta'][i]:.3g}"
+    )
+    summary = {
+        "n": int(sw["alpha"].size),
+        "diverged": n_bad,
+        "t_batched": sw["t_batched"],
+        "t_loop": sw["t_loop"],
+        "best": {
+            "alpha": float(sw["alpha"][i]),
+            "beta": float(sw["beta"][i]),
+            "l1_rho": float(sw["rho"][i]),
+        },
+    }
+    if args.out:
+        summary["figure"] = str(plot.sweep_heatmap(args.out, sw))
+        print(f"wrote figure: {summary['figure']}")
+    if args.json:
+        print(json.dumps(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jsph", description="jsph: differentiable SPH in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("shock-tube", help="the 1D shock tube against the exact solution")
     _add_shock_tube_options(p)
     p.set_defaults(func=cmd_shock_tube)
+    p = sub.add_parser("calibrate", help="fit alpha, beta by autodiff through the rollout")
+    _add_shock_tube_options(p)
+    p.add_argument("--iterations", type=int, default=20, help="optimiser iterations")
+    p.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
+    p.add_argument("--lr", type=float, default=0.08, help="Adam learning rate")
+    p.add_argument("--eps", type=float, default=1e-6, help="FD step of the gradient check")
+    p.add_argument("--no-heldout", action="store_true", help="skip the held-out problems")
+    p.add_argument("--no-grad-check", action="store_true", help="skip the gradient check")
+    p.set_defaults(func=cmd_calibrate)
+    p = sub.add_parser("sweep", help="L1 over an (alpha, beta) grid in one vmap call")
+    _add_shock_tube_options(p)
+    p.add_argument("--alphas", type=_floats(3), default=(0.1, 2.0, 7), metavar="LO,HI,N")
+    p.add_argument("--betas", type=_floats(3), default=(0.1, 3.0, 7), metavar="LO,HI,N")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

@@ -9,6 +9,7 @@ progress, so the host syncs once per chunk, never once per step.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -31,6 +32,8 @@ __all__ = [
     "make_step",
     "scan_steps",
     "initial_carry",
+    "start_carry",
+    "density_at",
     "compile_chunk",
     "run",
     "total_energy",
@@ -55,11 +58,11 @@ class Carry(NamedTuple):
     dt_min: Array  # smallest dt taken
 
 
-def _cutoff(scene: Scene, h: Array) -> Array:
+def cutoff_radius(scene: Scene, h: Array) -> Array:
     return scene.kernel.support * jnp.max(h)
 
 
-def _smoothing_length(scene: Scene, p: Particles) -> Array:
+def smoothing_length(scene: Scene, p: Particles) -> Array:
     if scene.h_mode == "adaptive":
         h = physics.adaptive_h(p.m, p.rho, scene.eta, scene.dim)
         return jnp.where(p.mobile, h, p.h)
@@ -83,8 +86,8 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
 
     Returns the forces and the updated neighbour list.
     """
-    h = _smoothing_length(scene, p)
-    nbrs = search.update(p.x, nbrs, _cutoff(scene, h))
+    h = smoothing_length(scene, p)
+    nbrs = search.update(p.x, nbrs, cutoff_radius(scene, h))
     pairs = physics.geometry(p.x, h, nbrs.idx, scene.kernel, scene.dim)
     rho = p.rho
     if scene.density == "summation":
@@ -130,8 +133,8 @@ def _dt_rule(scene, h, c, mu_max, dv, mob, params) -> Array:
         return jnp.asarray(scene.dt, h.dtype)
     sig = c + 1.2 * (params.alpha * c + params.beta * mu_max) if scene.viscosity else c
     dt_c = jnp.where(mob, h / jnp.maximum(sig, 1e-30), jnp.inf)
-    acc = jnp.sqrt(jnp.sum(dv * dv, axis=-1))
-    dt_f = jnp.where(mob, jnp.sqrt(h / jnp.maximum(acc, 1e-30)), jnp.inf)
+    acc2 = jnp.maximum(jnp.sum(dv * dv, axis=-1), 1e-60)  # no sqrt at 0: finite gradients
+    dt_f = jnp.where(mob, (h * h / acc2) ** 0.25, jnp.inf)
     return scene.cfl * jnp.minimum(jnp.min(dt_c), jnp.min(dt_f))
 
 
@@ -220,14 +223,10 @@ def scan_steps(step, carry: Carry, params: Params, n_steps: int) -> Carry:
     return carry
 
 
-def initial_carry(
-    scene: Scene, search, particles: Particles, params: Params, t_end: float, nbrs=None
-) -> Carry:
-    """Allocate the neighbour list and evaluate the rates at t = 0."""
-    p = particles._replace(h=_smoothing_length(scene, particles))
-    if nbrs is None:
-        nbrs = search.allocate(p.x, float(_cutoff(scene, p.h)))
-    q, nbrs, dt_rule = _jitted(evaluate, scene, search)(p, nbrs, params)
+def start_carry(scene: Scene, search, particles: Particles, nbrs, params: Params, t_end) -> Carry:
+    """The carry at the start of a run: rates evaluated at t = 0 (pure, differentiable)."""
+    p = particles._replace(h=smoothing_length(scene, particles))
+    q, nbrs, dt_rule = evaluate(scene, search, p, nbrs, params)
     dtype = p.x.dtype
     return Carry(
         particles=q,
@@ -239,6 +238,19 @@ def initial_carry(
         bad_step=jnp.asarray(-1, jnp.int32),
         dt_min=jnp.asarray(jnp.inf, dtype),
     )
+
+
+def initial_carry(
+    scene: Scene, search, particles: Particles, params: Params, t_end: float, nbrs=None
+) -> Carry:
+    """Allocate the neighbour list (unless given) and evaluate the rates at t = 0."""
+    if nbrs is None:
+        h = smoothing_length(scene, particles)
+        nbrs = search.allocate(particles.x, float(cutoff_radius(scene, h)))
+    key = ("start", scene, search)
+    if key not in _CACHE:
+        _CACHE[key] = jax.jit(lambda p, nb_, prm, te: start_carry(scene, search, p, nb_, prm, te))
+    return _CACHE[key](particles, nbrs, params, t_end)
 
 
 _CACHE: dict = {}
@@ -316,10 +328,19 @@ def run(
     particles.validate()
     search = nb.SortedNeighbours() if search is None else search
     carry = initial_carry(scene, search, particles, params, t_end)
+    if scene.dt is not None:  # refuse a fixed step beyond the stability limit at t = 0
+        cfl_rule = dataclasses.replace(scene, dt=None, cfl=1.0)
+        limit = float(_jitted(evaluate, cfl_rule, search)(carry.particles, carry.nbrs, params)[2])
+        if scene.dt > limit:
+            raise ValueError(
+                f"dt={scene.dt:g} is above the stability limit dt <= {limit:.4g} "
+                "(Courant number 1 with Monaghan's signal speed c + 1.2 (alpha c + beta mu) and "
+                "the force criterion sqrt(h/|a|)); use a smaller dt or the CFL rule"
+            )
     reallocations = 0
     while bool(carry.overflow):  # the t = 0 rates were computed from a truncated list
         reallocations += 1
-        nbrs = search.grow(carry.particles.x, carry.nbrs, _cutoff(scene, carry.particles.h))
+        nbrs = search.grow(carry.particles.x, carry.nbrs, cutoff_radius(scene, carry.particles.h))
         carry = initial_carry(scene, search, particles, params, t_end, nbrs)
     synced = _jitted(density_at, scene, search)
 
@@ -340,7 +361,7 @@ def run(
             if reallocations > 20:
                 raise SimulationError("neighbour buffer kept overflowing after 20 reallocations")
             p0 = carry.particles
-            nbrs = search.grow(p0.x, new.nbrs, _cutoff(scene, p0.h))
+            nbrs = search.grow(p0.x, new.nbrs, cutoff_radius(scene, p0.h))
             carry = carry._replace(nbrs=nbrs, overflow=jnp.asarray(False))
             continue
         if int(new.bad_step) >= 0:

@@ -63,6 +63,10 @@ class SortedNeighbours:
         count = jnp.max(hi - lo)
         return SortedList(idx=idx, did_buffer_overflow=count > capacity, max_count=count)
 
+    def with_capacity(self, x: Array, cutoff, capacity: int) -> SortedList:
+        """Build the list with exactly ``capacity`` slots per particle."""
+        return self._build(jnp.asarray(x), cutoff, int(capacity))
+
     def allocate(self, x: Array, cutoff: float, extra_capacity: int = 0) -> SortedList:
         """Size the buffer for the current positions (host call) and build the list."""
         xs = np.sort(np.asarray(x)[:, 0])

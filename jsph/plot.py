@@ -55,3 +55,68 @@ def shock_tube_figure(out, cfg, fr: dict, l1: dict, name: str = "shock_tube") ->
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def loss_curve(out, history: list[dict], name: str = "calibration_loss") -> Path:
+    """Loss and parameters against iteration."""
+    out = Path(out)
+    it = [h["iteration"] for h in history]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    ax[0].semilogy(it, [h["loss"] for h in history], "o-", ms=3)
+    ax[0].set(xlabel="iteration", ylabel="loss (dimensionless)", title="calibration loss")
+    ax[1].plot(it, [h["alpha"] for h in history], "o-", ms=3, label="α")
+    ax[1].plot(it, [h["beta"] for h in history], "s-", ms=3, label="β")
+    ax[1].set(xlabel="iteration", ylabel="parameter value", title="artificial viscosity")
+    ax[1].legend()
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def before_after(out, cfg, before: dict, after: dict, name: str = "calibration_profiles") -> Path:
+    """Profiles before and after calibration, against the exact solution."""
+    out = Path(out)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+    a0, b0 = before["config"]["alpha"], before["config"]["beta"]
+    a1, b1 = after["config"]["alpha"], after["config"]["beta"]
+    shock_tube_axes(axes, cfg, before["final"], None, label=f"before α={a0:.3g} β={b0:.3g}")
+    x = after["final"]["x"][:, 0]
+    mob = after["final"]["mobile"]
+    got = {
+        "rho": after["final"]["rho"],
+        "v": after["final"]["v"][:, 0],
+        "p": after["final"]["p"],
+        "e": after["final"]["e"],
+    }
+    for ax, k in zip(np.ravel(axes), ("rho", "v", "p", "e"), strict=True):
+        ax.plot(x[mob], got[k][mob], ".", ms=3, label=f"after α={a1:.3g} β={b1:.3g}")
+        ax.set_title(f"L1({k}): {before['l1'][k]:.4f} → {after['l1'][k]:.4f}", fontsize=9)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Calibrated artificial viscosity")
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def sweep_heatmap(out, sw: dict, name: str = "calibration_sweep") -> Path:
+    """Heat maps of L1(rho) and L1(v) over an (alpha, beta) grid."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for ax, k in zip(axes, ("rho", "v"), strict=True):
+        im = ax.pcolormesh(sw["alpha"], sw["beta"], sw[k], shading="nearest", cmap="viridis")
+        i = np.unravel_index(np.nanargmin(sw[k]), sw[k].shape)
+        ax.plot(sw["alpha"][i], sw["beta"][i], "r*", ms=12, label="grid minimum")
+        ax.set(xlabel="α", ylabel="β", title=f"L1({k})")
+        fig.colorbar(im, ax=ax)
+        ax.legend(fontsize=8)
+    fig.suptitle(
+        f"{sw['alpha'].size} runs in one vmap call: {sw['t_batched']:.2f} s "
+        f"(sequential loop {sw['t_loop']:.2f} s)"
+    )
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

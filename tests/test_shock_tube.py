@@ -151,7 +151,7 @@ def test_overflow_reallocates_and_matches():
 
     class Tight(SortedNeighbours):
         def allocate(self, x, cutoff, extra_capacity=0):
-            return self._build(jnp.asarray(x), cutoff, 3)  # far too small
+            return self.with_capacity(x, cutoff, 3)  # far too small
 
     tight = Tight()
     a = integrate.run(scene, p, params, t_end=cfg.t_end, search=tight)

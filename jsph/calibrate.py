@@ -1,0 +1,547 @@
+"""Calibrating the scheme's parameters by differentiating whole rollouts.
+
+``Rollout`` fixes everything about a shock-tube run except the parameters: the initial
+particles, the neighbour-list capacity and the number of scan steps.  ``Rollout.final(params)``
+is then a pure function (a ``lax.scan`` of the leap-frog, neighbour search included, with
+``jax.checkpoint`` per step and per chunk so reverse-mode memory stays bounded), and
+``Rollout.loss(params)`` a smooth, differentiable error against the exact Riemann solution.
+``fit`` minimises it with optax over (alpha, beta) kept positive by a softplus.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import exact, integrate
+from .neighbours import SortedNeighbours
+from .scenes import shock_tube as st
+from .state import Params
+
+__all__ = [
+    "Rollout",
+    "prepare",
+    "to_params",
+    "from_params",
+    "fit",
+    "grad_check",
+    "sweep",
+    "heldout_problems",
+]
+
+FIELDS = st.FIELDS
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    """A shock-tube problem with everything but the parameters fixed.
+
+    Use ``prepare(cfg)`` to make one.  ``n_steps`` is the length of the scan; steps after
+    t_end are no-ops, so a CFL run may take fewer.  ``chunk`` is the rematerialisation
+    chunk.  ``remat``: ``"chunk"`` checkpoints each chunk of steps (memory ~ the carry per
+    chunk plus one chunk's residuals), ``"step"`` also each step inside a chunk (least memory,
+    one more forward pass), ``"none"`` stores every step's residuals.
+    """
+
+    cfg: st.ShockTube
+    scene: Any
+    search: Any
+    particles: Any
+    nbrs: Any
+    base: Params
+    n_steps: int
+    chunk: int
+    scales: dict = field(default_factory=dict)
+    remat: str = "chunk"
+    smooth_width: float = 0.01
+
+    def final_carry(self, params: Params) -> integrate.Carry:
+        """The carry after ``n_steps`` scan steps (pure, differentiable in ``params``)."""
+        scene, search = self.scene, self.search
+        step = integrate.make_step(scene, search)
+        if self.remat == "step":
+            step = jax.checkpoint(step)
+        carry = integrate.start_carry(
+            scene, search, self.particles, self.nbrs, params, self.cfg.t_end
+        )
+        n_chunks, rest = divmod(self.n_steps, self.chunk)
+
+        def body(c, _):
+            return integrate.scan_steps(step, c, params, self.chunk), None
+
+        if self.remat in ("chunk", "step"):
+            body = jax.checkpoint(body)
+        carry, _ = jax.lax.scan(body, carry, None, length=n_chunks)
+        if rest:
+            carry = integrate.scan_steps(step, carry, params, rest)
+        return carry
+
+    def final(self, params: Params):
+        """Final particles (density re-summed at the final positions) and the carry."""
+        c = self.final_carry(params)
+        p = integrate.density_at(self.scene, self.search, c.particles, c.nbrs, params)
+        return p, c
+
+    def fields(self, p) -> dict:
+        pres = self.scene.eos.pressure(p.rho, p.e)
+        return {"rho": p.rho, "v": p.v[:, 0], "p": pres, "e": p.e}
+
+    def exact_at(self, x):
+        cfg = self.cfg
+        ex = exact.sample(x, cfg.t_end, exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
+        return {"rho": ex["rho"], "v": ex["u"], "p": ex["p"], "e": ex["e"]}
+
+    def valid(self, c: integrate.Carry) -> jax.Array:
+        """True when a rollout gave an honest answer: no overflow, finite, reached t_end."""
+        return ~c.overflow & (c.bad_step < 0) & (c.particles.t >= self.cfg.t_end * (1 - 1e-9))
+
+    def loss(self, params: Params) -> jax.Array:
+        """Smooth error: the mean over fields of the window-weighted squared error, each
+        field scaled by its exact range on the window,
+
+            L = 1/4 sum_f  sum_a w_a (f_a - f_exact(x_a))^2 / (s_f^2 sum_a w_a),
+
+        with w_a = sigmoid((x_a - A)/d) sigmoid((B - x_a)/d), d = ``smooth_width``, so that
+        particles entering or leaving the window change L smoothly.
+        """
+        p, c = self.final(params)
+        # never a silently wrong number: NaN when the list overflowed, a field went
+        # non-finite or the scan ran out of steps before t_end
+        return jnp.where(self.valid(c), self._loss_of(p), jnp.nan)
+
+    def _loss_of(self, p) -> jax.Array:
+        x = p.x[:, 0]
+        a, b = self.cfg.window
+        d = self.smooth_width
+        w = jnp.where(p.mobile, jax.nn.sigmoid((x - a) / d) * jax.nn.sigmoid((b - x) / d), 0.0)
+        got, ref = self.fields(p), self.exact_at(x)
+        total = 0.0
+        for k in FIELDS:
+            total = total + jnp.sum(w * (got[k] - ref[k]) ** 2) / self.scales[k] ** 2
+        return total / (len(FIELDS) * jnp.sum(w))
+
+    def l1(self, params: Params) -> dict[str, jax.Array]:
+        """Mean |SPH - exact| over the mobile particles inside the window (jit-able)."""
+        p, c = self.final(params)
+        return {k: jnp.where(self.valid(c), v, jnp.nan) for k, v in self._l1_of(p).items()}
+
+    def _l1_of(self, p) -> dict[str, jax.Array]:
+        x = p.x[:, 0]
+        a, b = self.cfg.window
+        sel = p.mobile & (x >= a) & (x <= b)
+        got, ref = self.fields(p), self.exact_at(x)
+        n = jnp.sum(sel)
+        return {k: jnp.sum(jnp.where(sel, jnp.abs(got[k] - ref[k]), 0.0)) / n for k in FIELDS}
+
+
+def prepare(
+    cfg: st.ShockTube, *, headroom: float = 1.25, capacity: float = 1.2, chunk: int | None = None
+) -> Rollout:
+    """Fix a problem for differentiation: a forward run sizes the scan and the neighbour list.
+
+    With a fixed dt the scan has exactly t_end/dt steps; with the CFL rule it gets
+    ``headroom`` times the steps the forward run took at ``cfg``'s parameters (the steps
+    beyond t_end are no-ops).  ``Rollout.check`` tells whether a given parameter set reached
+    t_end within them.
+    """
+    scene, particles, params = st.build(cfg)
+    search = SortedNeighbours(capacity_multiplier=1.0)
+    res = integrate.run(scene, particles, params, t_end=cfg.t_end, search=search, keep_frames=False)
+    if cfg.dt is not None:
+        n_steps = res.steps
+    else:
+        n_steps = int(math.ceil(headroom * res.steps))
+    h0 = integrate.smoothing_length(scene, particles)
+    # the scan cannot reallocate: the list gets `capacity` times the room the start needs
+    # (and more below if a rollout at cfg's parameters overflows); a rollout that overflows
+    # at other parameters returns a NaN loss, never a wrong number
+    rc = float(integrate.cutoff_radius(scene, h0))
+    nbrs = search.allocate(particles.x, rc)
+    nbrs = search.with_capacity(particles.x, rc, math.ceil(capacity * nbrs.idx.shape[1]))
+    # scales: the range of each exact field over the window
+    xs = np.linspace(*cfg.window, 4001)
+    ex = exact.sample(xs, cfg.t_end, exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
+    ex = {"rho": ex["rho"], "v": ex["u"], "p": ex["p"], "e": ex["e"]}
+    scales = {}
+    for k in FIELDS:
+        rng = float(np.ptp(np.asarray(ex[k])))
+        scales[k] = rng if rng > 0 else 1.0
+    if chunk is None:
+        chunk = max(1, int(round(math.sqrt(n_steps))))
+    rollout = Rollout(
+        cfg=cfg,
+        scene=scene,
+        search=search,
+        particles=particles,
+        nbrs=nbrs,
+        base=params,
+        n_steps=n_steps,
+        chunk=chunk,
+        scales=scales,
+    )
+    # the scan cannot reallocate: grow the list until a rollout at cfg's parameters fits
+    for _ in range(10):
+        carry = jax.jit(rollout.final_carry)(params)
+        if not bool(carry.overflow):
+            break
+        bigger = search.with_capacity(particles.x, rc, math.ceil(1.5 * rollout.nbrs.idx.shape[1]))
+        rollout = dataclasses.replace(rollout, nbrs=bigger)
+    check(rollout, carry)
+    return rollout
+
+
+def check(rollout: Rollout, carry: integrate.Carry) -> None:
+    """Raise if a differentiable rollout did not give an honest answer."""
+    if bool(carry.overflow):
+        raise integrate.SimulationError(
+            "neighbour buffer overflowed inside the differentiable rollout; "
+            "prepare() with a larger capacity"
+        )
+    if int(carry.bad_step) >= 0:
+        raise integrate.SimulationError(f"non-finite field at step {int(carry.bad_step)}")
+    p = carry.particles
+    if bool(jnp.any(p.e[p.mobile] < 0)):
+        i = int(jnp.argmin(jnp.where(p.mobile, p.e, jnp.inf)))
+        raise integrate.SimulationError(
+            f"negative internal energy e={float(p.e[i]):.4g} at particle {i}: the run went "
+            "unstable (time step too large for these parameters?)"
+        )
+    t = float(p.t)
+    if t < rollout.cfg.t_end * (1 - 1e-9):
+        raise integrate.SimulationError(
+            f"the rollout reached only t={t:.6g} < t_end={rollout.cfg.t_end} in "
+            f"{rollout.n_steps} steps; prepare() with more headroom"
+        )
+
+
+# ---- parametrisation: alpha, beta >= 0 through a softplus -------------------------------
+
+NAMES = ("alpha", "beta")
+
+
+def _softplus_inv(y: float) -> float:
+    return float(y + math.log(-math.expm1(-y))) if y < 30 else float(y)
+
+
+def to_params(theta: jax.Array, base: Params) -> Params:
+    """Unconstrained theta -> Params with alpha, beta = softplus(theta) >= 0."""
+    sp = jax.nn.softplus(theta)
+    return base._replace(alpha=sp[0], beta=sp[1])
+
+
+def from_params(alpha: float, beta: float) -> jax.Array:
+    """The theta for given alpha, beta > 0."""
+    return jnp.array([_softplus_inv(alpha), _softplus_inv(beta)])
+
+
+def fit(
+    rollout: Rollout,
+    *,
+    alpha: float = 1.0,
+    beta: float = 1.0,
+    iterations: int = 20,
+    optimizer: str = "lbfgs",
+    learning_rate: float = 0.08,
+    progress=None,
+) -> dict:
+    """Minimise ``rollout.loss`` over theta, with (alpha, beta) = softplus(theta) >= 0.
+
+    ``optimizer="lbfgs"``: optax L-BFGS with its zoom line search (few iterations, each
+    may evaluate the loss several times); ``"adam"``: Adam at ``learning_rate``.
+    Returns ``params`` (final {alpha, beta}), ``loss``, ``history`` (loss and parameters
+    per iteration) and ``grad_norm`` (|d loss / d theta| at the end).
+    """
+    for name, val in (("alpha", alpha), ("beta", beta)):
+        if not val > 0:
+            raise ValueError(f"the fit starts from {name} > 0, got {name}={val}")
+    if optimizer not in ("lbfgs", "adam"):
+        raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
+    base = rollout.base
+
+    def f(th):
+        return rollout.loss(to_params(th, base))
+
+    if optimizer == "lbfgs":
+        opt = optax.lbfgs()
+        value_and_grad = optax.value_and_grad_from_state(f)
+
+        @jax.jit
+        def step(th, state):
+            v, g = value_and_grad(th, state=state)
+            upd, state = opt.update(g, state, th, value=v, grad=g, value_fn=f)
+            return optax.apply_updates(th, upd), state, v, g
+    else:
+        opt = optax.adam(learning_rate)
+        vg = jax.value_and_grad(f)
+
+        @jax.jit
+        def step(th, state):
+            v, g = vg(th)
+            upd, state = opt.update(g, state, th)
+            return optax.apply_updates(th, upd), state, v, g
+
+    theta = from_params(alpha, beta).astype(rollout.particles.x.dtype)
+    state = opt.init(theta)
+    history = []
+    for it in range(iterations):
+        sp = jax.nn.softplus(theta)
+        new_theta, state, loss, g = step(theta, state)
+        history.append(
+            {
+                "iteration": it,
+                "loss": float(loss),
+                "alpha": float(sp[0]),
+                "beta": float(sp[1]),
+                "grad_norm": float(jnp.linalg.norm(g)),
+            }
+        )
+        if not np.isfinite(float(loss)):
+            raise integrate.SimulationError(
+                f"the loss is not finite at iteration {it} (alpha={float(sp[0]):.4g}, "
+                f"beta={float(sp[1]):.4g}): the rollout overflowed, blew up or ran out of steps"
+            )
+        theta = new_theta
+        if progress is not None:
+            progress(it + 1, iterations, float(loss))
+    sp = jax.nn.softplus(theta)
+    final = {"alpha": float(sp[0]), "beta": float(sp[1])}
+    final_loss, g = jax.jit(jax.value_and_grad(f))(theta)
+    history.append(
+        {
+            "iteration": iterations,
+            "loss": float(final_loss),
+            **final,
+            "grad_norm": float(jnp.linalg.norm(g)),
+        }
+    )
+    return {
+        "params": final,
+        "loss": float(final_loss),
+        "history": history,
+        "grad_norm": float(jnp.linalg.norm(g)),
+    }
+
+
+def _loss_of_ab(rollout: Rollout):
+    """The loss as a function of the array [alpha, beta]."""
+    base = rollout.base
+    return lambda ab: rollout.loss(base._replace(alpha=ab[0], beta=ab[1]))
+
+
+def _central_difference(fj, ab: jax.Array, eps: float) -> np.ndarray:
+    """Central differences of fj at ab, with relative steps d_k = eps * max(|ab_k|, 1)."""
+    fd = []
+    for k in range(ab.shape[0]):
+        d = eps * max(abs(float(ab[k])), 1.0)
+        e = jnp.zeros_like(ab).at[k].set(d)
+        fd.append((float(fj(ab + e)) - float(fj(ab - e))) / (2 * d))
+    return np.asarray(fd)
+
+
+def grad_check(rollout: Rollout, points: list[tuple[float, float]], eps: float = 1e-6) -> dict:
+    """Autodiff gradient of the loss w.r.t. (alpha, beta) against central differences.
+
+    The FD step is relative: d_k = eps * max(|p_k|, 1).  Returns ``max_rel_err`` over all
+    points (max |AD - FD| over components, relative to |FD| at that point), ``eps`` and the
+    per-point values.  Each point's rollout is checked first (finite, reached t_end, no
+    overflow, e >= 0): the gradient of a blown-up run means nothing.
+    """
+    f = _loss_of_ab(rollout)
+    vg, fj = jax.jit(jax.value_and_grad(f)), jax.jit(f)
+    base = rollout.base
+    final = jax.jit(lambda ab: rollout.final_carry(base._replace(alpha=ab[0], beta=ab[1])))
+    rows, worst = [], 0.0
+    for a, b in points:
+        ab = jnp.array([a, b], dtype=rollout.particles.x.dtype)
+        check(rollout, final(ab))
+        g = np.asarray(vg(ab)[1])
+        fd = _central_difference(fj, ab, eps)
+        rel = float(np.max(np.abs(g - fd)) / max(np.linalg.norm(fd), 1e-300))
+        worst = max(worst, rel)
+        rows.append({"alpha": a, "beta": b, "grad": g.tolist(), "fd": fd.tolist(), "rel_err": rel})
+    return {"max_rel_err": worst, "eps": eps, "points": rows}
+
+
+def fd_error_curve(rollout: Rollout, point: tuple[float, float], eps_list) -> list[dict]:
+    """max |FD - AD| / |AD| against the FD step, to show where central differences settle."""
+    f = _loss_of_ab(rollout)
+    ab = jnp.array(point, dtype=rollout.particles.x.dtype)
+    g = np.asarray(jax.jit(jax.grad(f))(ab))
+    fj = jax.jit(f)
+    out = []
+    for eps in eps_list:
+        fd = _central_difference(fj, ab, eps)
+        out.append({"eps": eps, "rel_err": float(np.max(np.abs(g - fd)) / np.linalg.norm(g))})
+    return out
+
+
+def sweep(rollout: Rollout, alphas, betas) -> dict:
+    """L1 and loss over a whole (alpha, beta) grid in one batched (vmap) call.
+
+    Returns the grids (arrays of shape [len(betas), len(alphas)]), the time of the batched
+    call and of a sequential loop over the same grid (both compiled before timing).
+    """
+    base = rollout.base
+    A, B = np.meshgrid(np.asarray(alphas, float), np.asarray(betas, float))
+    dtype = rollout.particles.x.dtype
+    a = jnp.asarray(A.ravel(), dtype)
+    b = jnp.asarray(B.ravel(), dtype)
+
+    def one(ai, bi):
+        prm = base._replace(alpha=ai, beta=bi)
+        p, c = rollout.final(prm)
+        l1 = rollout._l1_of(p)
+        out = {**l1, "loss": rollout._loss_of(p), "t": c.particles.t, "overflow": c.overflow}
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in l1.values()]))
+        out["diverged"] = (c.bad_step >= 0) | ~finite | jnp.any(p.e < 0)
+        return out
+
+    batched = jax.jit(jax.vmap(one))
+    single = jax.jit(one)
+    jax.block_until_ready(batched(a, b))
+    jax.block_until_ready(single(a[0], b[0]))
+    t0 = time.perf_counter()
+    res = jax.block_until_ready(batched(a, b))
+    t_batched = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for ai, bi in zip(a, b, strict=True):
+        jax.block_until_ready(single(ai, bi))
+    t_loop = time.perf_counter() - t0
+    if bool(jnp.any(res["overflow"])):
+        raise integrate.SimulationError("neighbour buffer overflowed in the sweep")
+    ok = ~np.asarray(res["diverged"])
+    if bool(jnp.any((res["t"] < rollout.cfg.t_end * (1 - 1e-9)) & ok)):
+        raise integrate.SimulationError("some grid points did not reach t_end: more headroom")
+    grids = {}
+    for k, v in res.items():
+        if k in ("t", "overflow", "diverged"):
+            continue
+        grids[k] = np.where(ok, np.asarray(v), np.nan).reshape(A.shape)  # diverged: NaN
+    grids["diverged"] = (~ok).reshape(A.shape)
+    return {
+        "alpha": A,
+        "beta": B,
+        **grids,
+        "t_batched": t_batched,
+        "t_loop": t_loop,
+        "speedup": t_loop / t_batched,
+    }
+
+
+def heldout_problems(cfg: st.ShockTube) -> dict[str, st.ShockTube]:
+    """Problems not used in a fit on ``cfg``: Toro's tests 1-3 at the same particle count,
+    and the training problem at twice the resolution (all with the CFL time step)."""
+    nl, nr = cfg.counts()
+    total = nl + nr
+    # a fixed dt tuned for the training problem is no time step for a blast wave: the
+    # held-out problems use the CFL rule
+    cfg = cfg.replace(dt=None)
+
+    def same_count(left, right, **kw):
+        n_left = int(round(total * left[0] / (left[0] + right[0])))
+        return cfg.replace(left=left, right=right, n_left=n_left, n_right=total - n_left, **kw)
+
+    return {
+        "toro1 (Sod), t=0.25": same_count(
+            (1.0, 0.0, 1.0), (0.125, 0.0, 0.1), t_end=0.25, window=(-0.5, 0.5)
+        ),
+        "toro2 (123), t=0.15": same_count(
+            (1.0, -2.0, 0.4), (1.0, 2.0, 0.4), t_end=0.15, window=(-0.4, 0.4)
+        ),
+        "toro3 (blast), t=0.012": same_count(
+            (1.0, 0.0, 1000.0), (1.0, 0.0, 0.01), t_end=0.012, window=(-0.5, 0.5)
+        ),
+        "liu-liu x2 resolution": cfg.replace(
+            resolution=2 * cfg.resolution, n_left=None, n_right=None
+        ),
+    }
+
+
+def calibrate(
+    cfg: st.ShockTube = st.DEFAULT,
+    *,
+    alpha: float | None = None,
+    beta: float | None = None,
+    iterations: int = 20,
+    optimizer: str = "lbfgs",
+    learning_rate: float = 0.08,
+    check_points: tuple = ((1.0, 1.0), (0.6, 1.4), (0.8, 0.6)),
+    eps: float = 1e-6,
+    heldout: bool = True,
+    out=None,
+    progress=None,
+) -> dict:
+    """Fit (alpha, beta) of ``cfg``'s scheme on ``cfg``'s problem and measure the result.
+
+    Starts from ``alpha``, ``beta`` (default: ``cfg``'s).  Returns the summary that
+    ``jsph calibrate --json`` prints; with ``out`` also writes the loss curve and the
+    before/after profiles (PNG) and the history (JSON).
+    """
+    t0 = time.perf_counter()
+    alpha = cfg.alpha if alpha is None else alpha
+    beta = cfg.beta if beta is None else beta
+    start = cfg.replace(alpha=alpha, beta=beta)
+    start.validate()
+    rollout = prepare(start)
+    result = fit(
+        rollout,
+        alpha=alpha,
+        beta=beta,
+        iterations=iterations,
+        optimizer=optimizer,
+        learning_rate=learning_rate,
+        progress=progress,
+    )
+    final = result["params"]
+    tuned = start.replace(alpha=final["alpha"], beta=final["beta"])
+    before, after = st.run(start), st.run(tuned)
+    summary = {
+        "problem": {
+            "left": cfg.left,
+            "right": cfg.right,
+            "t_end": cfg.t_end,
+            "n_particles": before["n_particles"],
+            "scan_steps": rollout.n_steps,
+        },
+        "params_initial": {"alpha": alpha, "beta": beta},
+        "params_final": final,
+        "loss_initial": result["history"][0]["loss"],
+        "loss_final": result["loss"],
+        "l1_initial": before["l1"],
+        "l1_final": after["l1"],
+        "iterations": iterations,
+        "optimizer": optimizer,
+        "grad_norm_final": result["grad_norm"],
+    }
+    if check_points:
+        summary["grad_check"] = grad_check(rollout, list(check_points), eps=eps)
+    if heldout:
+        rows = []
+        for name, prob in heldout_problems(cfg).items():
+            d = st.run(prob.replace(alpha=cfg.alpha, beta=cfg.beta))["l1"]
+            c = st.run(prob.replace(alpha=final["alpha"], beta=final["beta"]))["l1"]
+            rows.append({"problem": name, "l1_default": d, "l1_calibrated": c})
+        summary["heldout"] = rows
+    summary["wall_s"] = time.perf_counter() - t0
+    if out is not None:
+        import json
+        from pathlib import Path
+
+        from . import plot
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "calibration_history.json").write_text(json.dumps(result["history"], indent=1))
+        summary["files"] = {
+            "loss_curve": str(plot.loss_curve(out, result["history"])),
+            "profiles": str(plot.before_after(out, start, before, after)),
+        }
+    return summary

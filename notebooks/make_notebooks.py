@@ -1,0 +1,149 @@
+"""Write the notebooks from the cell sources below (outputs empty), so they stay reviewable.
+
+    python notebooks/make_notebooks.py
+
+The test suite executes every notebook at its small size (tests/test_notebooks.py); set
+JSPH_NB_FULL=1 for the full-size runs.
+"""
+
+from pathlib import Path
+
+import nbformat as nbf
+
+HERE = Path(__file__).parent
+
+SETUP = """import os
+import jax
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+import matplotlib.pyplot as plt
+FULL = os.environ.get("JSPH_NB_FULL") == "1"   # small sizes by default, so CI can run this"""
+
+SHOCK_TUBE = [
+    (
+        "md",
+        "# 01 · The shock tube\n\nThe Liu & Liu (2003) shock tube, as in the seed paper: "
+        "400 equal-mass particles, t = 0.2. First the book's options, then jsph's default "
+        "scheme, both against the exact Riemann solution.",
+    ),
+    ("code", SETUP),
+    (
+        "code",
+        """from jsph.scenes import shock_tube as st
+from jsph import plot
+book = st.run(st.BOOK)
+default = st.run(st.DEFAULT)
+for name, r in [("book", book), ("default", default)]:
+    print(f"{name:8s}", {k: round(v, 5) for k, v in r["l1"].items()}, r["steps"], "steps")""",
+    ),
+    (
+        "code",
+        """fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+plot.shock_tube_axes(axes, st.DEFAULT, book["final"], label="book")
+for ax, k in zip(axes.ravel(), ("rho", "v", "p", "e")):
+    f = default["final"]
+    val = {"rho": f["rho"], "v": f["v"][:, 0], "p": f["p"], "e": f["e"]}[k]
+    ax.plot(f["x"][f["mobile"], 0], val[f["mobile"]], ".", ms=3, label="jsph default")
+axes[0, 0].legend(fontsize=8);""",
+    ),
+    ("md", "## Kernels and density forms\n\nEach scheme's error against its cost."),
+    (
+        "code",
+        """rows = []
+for kernel, eta in [("cubic", 1.3), ("wendland", 1.3), ("quintic", 1.0), ("gaussian", 1.2)]:
+    for density in ("summation", "continuity"):
+        r = st.run(st.DEFAULT.replace(kernel=kernel, eta=eta, density=density))
+        rows.append((kernel, density, r["l1"]["rho"], r["l1"]["v"], r["wall_s"]))
+        print(f"{kernel:9s} {density:11s} L1(rho)={rows[-1][2]:.5f} L1(v)={rows[-1][3]:.5f} "
+              f"wall={rows[-1][4]:.2f}s")
+fig, ax = plt.subplots(figsize=(6, 4))
+for kernel, density, l1r, l1v, wall in rows:
+    ax.loglog(wall, l1r, "o" if density == "summation" else "s", label=f"{kernel}/{density}")
+ax.set(xlabel="steady wall time (s)", ylabel="L1(ρ)", title="error against cost, 400 particles")
+ax.legend(fontsize=7);""",
+    ),
+    ("md", "## Convergence"),
+    (
+        "code",
+        """ks = [1, 2, 4, 8] if FULL else [1, 2]
+l1 = [st.run(st.DEFAULT.replace(resolution=k))["l1"]["rho"] for k in ks]
+n = [400 * k for k in ks]
+for a, b, m in zip(l1, l1[1:], n[1:]):
+    print(f"N={m}: L1(rho)={b:.5f}, observed order {np.log2(a / b):.2f}")
+plt.loglog(n, l1, "o-"); plt.xlabel("particles"); plt.ylabel("L1(ρ)");""",
+    ),
+]
+
+CALIBRATE = [
+    (
+        "md",
+        "# 02 · Calibrating artificial viscosity by autodiff\n\n`jax.grad` through the whole "
+        "leap-frog rollout (neighbour search included) gives d loss / d(α, β); optax fits "
+        "them. The small size uses the book's 40-step case with the CFL step; "
+        "`JSPH_NB_FULL=1` uses jsph's default scheme.",
+    ),
+    ("code", SETUP),
+    (
+        "code",
+        """from jsph import calibrate as cal, plot
+from jsph.scenes import shock_tube as st
+cfg = st.DEFAULT if FULL else st.BOOK.replace(dt=None)
+rollout = cal.prepare(cfg)
+print(rollout.n_steps, "scan steps,", rollout.particles.n, "particles")""",
+    ),
+    ("md", "## The loss landscape: one vmap call over a grid"),
+    (
+        "code",
+        """n = 7 if FULL else 4
+sw = cal.sweep(rollout, np.linspace(0.1, 2.0, n), np.linspace(0.1, 3.0, n))
+print(f"batched {sw['t_batched']:.2f} s, sequential {sw['t_loop']:.2f} s")
+from IPython.display import Image
+Image(filename=str(plot.sweep_heatmap("nb_out", sw)))""",
+    ),
+    ("md", "## Gradient check: autodiff against central differences"),
+    (
+        "code",
+        """g = cal.grad_check(rollout, [(1.0, 1.0), (0.6, 1.4), (0.8, 0.6)], eps=1e-6)
+print("max relative error", g["max_rel_err"])
+curve = cal.fd_error_curve(rollout, (1.0, 1.0), [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8])
+plt.loglog([c["eps"] for c in curve], [c["rel_err"] for c in curve], "o-")
+plt.xlabel("FD step ε"); plt.ylabel("|FD − AD| / |AD|");""",
+    ),
+    ("md", "## A fit, and what it does on problems it never saw"),
+    (
+        "code",
+        """fit = cal.fit(rollout, alpha=1.0, beta=1.0, iterations=15 if FULL else 6)
+print(fit["params"], fit["history"][0]["loss"], "->", fit["loss"])
+Image(filename=str(plot.loss_curve("nb_out", fit["history"])))""",
+    ),
+    (
+        "code",
+        """problems = cal.heldout_problems(cfg)
+if not FULL:
+    problems = dict(list(problems.items())[:2])
+for name, prob in problems.items():
+    d = st.run(prob.replace(alpha=cfg.alpha, beta=cfg.beta))["l1"]
+    c = st.run(prob.replace(**fit["params"]))["l1"]
+    print(f"{name:24s} L1(rho) {d['rho']:.5f} -> {c['rho']:.5f}   L1(v) {d['v']:.5f} -> {c['v']:.5f}")""",
+    ),
+]
+
+
+def write(name: str, cells) -> None:
+    nb = nbf.v4.new_notebook()
+    nb.cells = [
+        nbf.v4.new_markdown_cell(src) if kind == "md" else nbf.v4.new_code_cell(src)
+        for kind, src in cells
+    ]
+    nb.metadata["kernelspec"] = {
+        "name": "python3",
+        "display_name": "Python 3",
+        "language": "python",
+    }
+    nbf.write(nb, HERE / name)
+
+
+if __name__ == "__main__":
+    write("01_shock_tube.ipynb", SHOCK_TUBE)
+    write("02_calibrate_viscosity.ipynb", CALIBRATE)
+    print("wrote", *(p.name for p in sorted(HERE.glob("*.ipynb"))))

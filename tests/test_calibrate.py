@@ -1,0 +1,110 @@
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jsph import calibrate as cal
+from jsph.scenes import shock_tube as st
+
+
+@pytest.fixture(scope="module")
+def book():
+    return cal.prepare(st.BOOK)
+
+
+def test_rollout_matches_the_host_driver(book):
+    """The differentiable scan gives the run that `jsph shock-tube --book` gives."""
+    p, c = jax.jit(book.final)(book.base)
+    assert int(c.steps) == 40 and float(c.particles.t) == pytest.approx(0.2)
+    ref = st.run(st.BOOK)
+    l1 = {k: float(v) for k, v in jax.jit(book.l1)(book.base).items()}
+    assert l1 == pytest.approx(ref["l1"], rel=1e-10)
+    np.testing.assert_allclose(p.x, ref["final"]["x"], rtol=1e-12)
+
+
+def test_gradient_matches_central_differences(book):
+    g = cal.grad_check(book, [(1.0, 1.0), (0.6, 1.4), (0.8, 0.6)], eps=1e-6)
+    assert g["max_rel_err"] <= 1e-5, g
+    for row in g["points"]:
+        assert np.all(np.isfinite(row["grad"])) and np.linalg.norm(row["grad"]) > 0
+
+
+def test_gradient_finite_with_cfl_steps():
+    """The default scheme's CFL step depends on alpha, beta; the gradient still exists."""
+    r = cal.prepare(st.DEFAULT.replace(t_end=0.02))
+    g = jax.jit(jax.grad(r.loss))(r.base)
+    assert np.isfinite(float(g.alpha)) and np.isfinite(float(g.beta))
+    assert cal.grad_check(r, [(1.0, 1.0)], eps=1e-6)["max_rel_err"] <= 1e-5
+
+
+def test_fit_lowers_the_loss_and_keeps_params_positive(book):
+    # a large step from a small start: a plain parametrisation would go negative
+    res = cal.fit(book, alpha=0.05, beta=0.05, iterations=8, optimizer="adam", learning_rate=0.5)
+    hist = res["history"]
+    assert res["loss"] < hist[0]["loss"]
+    assert all(h["alpha"] >= 0 and h["beta"] >= 0 for h in hist)
+
+
+def test_softplus_round_trip():
+    th = cal.from_params(0.37, 2.5)
+    p = cal.to_params(th, st.build(st.BOOK)[2])
+    assert float(p.alpha) == pytest.approx(0.37) and float(p.beta) == pytest.approx(2.5)
+
+
+def test_sweep_vmap_equals_single_runs(book):
+    sw = cal.sweep(book, [0.5, 1.0], [0.5, 1.0])
+    assert sw["rho"].shape == (2, 2) and not sw["diverged"].any()
+    single = jax.jit(book.l1)(book.base._replace(alpha=jnp.asarray(1.0), beta=jnp.asarray(0.5)))
+    # row = beta index, column = alpha index
+    assert sw["rho"][0, 1] == pytest.approx(float(single["rho"]), rel=1e-10)
+
+
+def test_fit_rejects_non_positive_start(book):
+    with pytest.raises(ValueError, match="alpha > 0"):
+        cal.fit(book, alpha=0.0, beta=1.0, iterations=1)
+
+
+def test_cli_calibrate_json(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jsph",
+            "calibrate",
+            "--book",
+            "--iterations",
+            "3",
+            "--quiet",
+            "--json",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in (
+        "params_initial",
+        "params_final",
+        "loss_initial",
+        "loss_final",
+        "l1_initial",
+        "l1_final",
+        "grad_check",
+        "heldout",
+        "wall_s",
+    ):
+        assert key in s, key
+    assert set(s["params_final"]) >= {"alpha", "beta"}
+    assert set(s["grad_check"]) >= {"max_rel_err", "eps", "points"}
+    assert len(s["heldout"]) >= 4
+    assert {"problem", "l1_default", "l1_calibrated"} <= set(s["heldout"][0])
+    assert s["loss_final"] < s["loss_initial"]
+    assert (tmp_path / "calibration_loss.png").exists()
+    assert (tmp_path / "calibration_profiles.png").exists()
