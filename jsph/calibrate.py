@@ -490,7 +490,7 @@ def calibrate(
     beta = cfg.beta if beta is None else beta
     start = cfg.replace(alpha=alpha, beta=beta)
     start.validate()
-    rollout = prepare(start)
+    rollout = prepare(start, headroom=1.6)  # room for the fit to move to smaller CFL steps
     result = fit(
         rollout,
         alpha=alpha,

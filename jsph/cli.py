@@ -152,13 +152,13 @@ def _error_table(l1: dict, ref: dict | None) -> str:
     return "\n".join(rows)
 
 
-def cmd_shock_tube(args: argparse.Namespace) -> int:
+def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", not args.float32)
     from .scenes import shock_tube as st
 
-    cfg = shock_tube_config(args)
+    cfg = shock_tube_config(args) if cfg is None else cfg
     cfg.validate()
     bar = Progress(not args.quiet, "shock-tube")
     try:
@@ -173,7 +173,7 @@ def cmd_shock_tube(args: argparse.Namespace) -> int:
         and tuple(cfg.window) == (-0.4, 0.4)
     )
     out = sys.stdout
-    scheme = "book" if args.book else "jsph default"
+    scheme = "book" if cfg == st.BOOK else "jsph default" if cfg == st.DEFAULT else "custom"
     print(
         f"shock tube ({scheme} scheme): {res['n_particles']} particles"
         f" (+{res['n_boundary']} fixed), {res['steps']} steps to t = {res['t_end']:.4g};"
@@ -292,7 +292,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     b0, b1, nb = args.betas
     if not (0 <= a0 < a1 and 0 <= b0 < b1 and na >= 2 and nb >= 2):
         raise CliError("--alphas/--betas take LO,HI,N with 0 <= LO < HI and N >= 2")
-    rollout = cal.prepare(cfg.replace(alpha=a0, beta=b0))
+    # the largest alpha, beta give the smallest CFL steps: size the scan there
+    rollout = cal.prepare(cfg.replace(alpha=a1, beta=b1))
     sw = cal.sweep(rollout, np.linspace(a0, a1, int(na)), np.linspace(b0, b1, int(nb)))
     n_bad = int(sw["diverged"].sum())
     if n_bad == sw["rho"].size:
@@ -326,12 +327,27 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from .scenefile import load
+
+    cfg, output = load(args.file)
+    ns = build_parser().parse_args(["shock-tube"])
+    ns.out = args.out or output.get("out")
+    ns.json, ns.quiet, ns.float32 = args.json, args.quiet, cfg.dtype == "float32"
+    ns.book = False
+    return cmd_shock_tube(ns, cfg=cfg)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jsph", description="jsph: differentiable SPH in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("shock-tube", help="the 1D shock tube against the exact solution")
     _add_shock_tube_options(p)
     p.set_defaults(func=cmd_shock_tube)
+    p = sub.add_parser("run", help="run a scene file (TOML)")
+    p.add_argument("file", help="scene file, e.g. experiments/scenes/sod.toml")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_run)
     p = sub.add_parser("calibrate", help="fit alpha, beta by autodiff through the rollout")
     _add_shock_tube_options(p)
     p.add_argument("--iterations", type=int, default=20, help="optimiser iterations")

@@ -95,7 +95,8 @@ print(rollout.n_steps, "scan steps,", rollout.particles.n, "particles")""",
     (
         "code",
         """n = 7 if FULL else 4
-sw = cal.sweep(rollout, np.linspace(0.1, 2.0, n), np.linspace(0.1, 3.0, n))
+grid = cal.prepare(cfg.replace(alpha=2.0, beta=3.0))  # largest alpha, beta: smallest CFL steps
+sw = cal.sweep(grid, np.linspace(0.1, 2.0, n), np.linspace(0.1, 3.0, n))
 print(f"batched {sw['t_batched']:.2f} s, sequential {sw['t_loop']:.2f} s")
 from IPython.display import Image
 Image(filename=str(plot.sweep_heatmap("nb_out", sw)))""",

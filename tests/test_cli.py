@@ -85,3 +85,22 @@ def test_python_api_matches_cli_defaults():
     cfg = cli.shock_tube_config(cli.build_parser().parse_args(["shock-tube"]))
     assert cfg == st.DEFAULT
     assert np.isfinite(st.run(cfg.replace(t_end=0.01))["l1"]["rho"])
+
+
+def test_progress_bar_on_a_terminal_only():
+    import os
+    import pty
+
+    out = []
+
+    def read(fd):
+        data = os.read(fd, 65536)
+        out.append(data)
+        return data
+
+    pid_status = pty.spawn([sys.executable, "-m", "jsph", "shock-tube", "--book"], read)
+    text = b"".join(out).decode(errors="replace")
+    assert os.waitstatus_to_exitcode(pid_status) == 0
+    assert "shock-tube [" in text and "100.0%" in text
+    piped = run_cli("shock-tube", "--book")
+    assert "shock-tube [" not in piped.stderr + piped.stdout

@@ -1,0 +1,97 @@
+"""Scene files: a small TOML file describing a run, for ``jsph run FILE``.
+
+    scene = "shock-tube"          # which scene
+    base = "default"              # "default" or "book": the scheme the keys below modify
+    left = [1.0, 0.0, 1.0]        # any field of jsph.scenes.shock_tube.ShockTube
+    t_end = 0.2
+    [output]                      # optional
+    out = "results/sod"
+
+A malformed file gets a ``SceneFileError`` naming the key and the problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+
+from .scenes import shock_tube as st
+
+__all__ = ["SceneFileError", "load"]
+
+SCENES = ("shock-tube",)
+BASES = {"default": st.DEFAULT, "book": st.BOOK}
+
+
+class SceneFileError(ValueError):
+    """A scene file that cannot be run as written."""
+
+
+def _coerce(path: str, key: str, value, annotation: str):
+    """Check a value against a ShockTube field's annotation; return it in the field's type."""
+    ann = annotation.replace(" ", "")
+    optional = "None" in ann
+    if value == "none" and optional:
+        return None
+    if ann.startswith("tuple"):
+        n = ann.count("float")
+        if not isinstance(value, list) or len(value) != n:
+            raise SceneFileError(
+                f"{path}: key '{key}' must be a list of {n} numbers, got {value!r}"
+            )
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            raise SceneFileError(f"{path}: key '{key}' must hold numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    if ann.startswith("bool"):
+        if not isinstance(value, bool):
+            raise SceneFileError(f"{path}: key '{key}' must be true or false, got {value!r}")
+        return value
+    if ann.startswith("int"):
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise SceneFileError(f"{path}: key '{key}' must be an integer, got {value!r}")
+        return value
+    if ann.startswith("float"):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            hint = ' (or "none")' if optional else ""
+            raise SceneFileError(f"{path}: key '{key}' must be a number{hint}, got {value!r}")
+        return float(value)
+    if ann.startswith("str"):
+        if not isinstance(value, str):
+            raise SceneFileError(f"{path}: key '{key}' must be a string, got {value!r}")
+        return value
+    raise SceneFileError(f"{path}: key '{key}' has an unsupported type {annotation}")
+
+
+def load(path) -> tuple[st.ShockTube, dict]:
+    """Read a scene file; return the configuration and the [output] table."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SceneFileError(f"{path}: no such scene file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SceneFileError(f"{path}: not valid TOML: {err}") from None
+    scene = data.pop("scene", None)
+    if scene not in SCENES:
+        raise SceneFileError(f"{path}: key 'scene' must be one of {SCENES}, got {scene!r}")
+    base = data.pop("base", "default")
+    if base not in BASES:
+        raise SceneFileError(f"{path}: key 'base' must be one of {tuple(BASES)}, got {base!r}")
+    output = data.pop("output", {})
+    if not isinstance(output, dict) or set(output) - {"out"}:
+        raise SceneFileError(f"{path}: table [output] takes only the key 'out'")
+    hints = {f.name: str(f.type) for f in dataclasses.fields(st.ShockTube)}
+    changes = {}
+    for key, value in data.items():
+        if key not in hints:
+            raise SceneFileError(
+                f"{path}: unknown key '{key}'; the shock-tube keys are {sorted(hints)}"
+            )
+        changes[key] = _coerce(str(path), key, value, hints[key])
+    cfg = BASES[base].replace(**changes)
+    try:
+        cfg.validate()
+    except ValueError as err:
+        raise SceneFileError(f"{path}: {err}") from None
+    return cfg, output
