@@ -66,7 +66,7 @@ def write_frames(out, name: str, frames: list[dict], meta: dict | None = None) -
 
 def _slab(h5name: str, dset: str, frame: int, shape: tuple, dtype) -> str:
     """An XDMF HyperSlab selecting frame ``frame`` of dataset [F, N(, C)]."""
-    f, rest = shape[0], shape[1:]
+    rest = shape[1:]
     rank = len(shape)
     start = " ".join([str(frame)] + ["0"] * (rank - 1))
     stride = " ".join(["1"] * rank)
