@@ -62,6 +62,8 @@ class Rollout:
     scales: dict = field(default_factory=dict)
     remat: str = "chunk"
     smooth_width: float = 0.01
+    loss_kind: str = "l1"
+    huber: float = 1e-3
 
     def final_carry(self, params: Params) -> integrate.Carry:
         """The carry after ``n_steps`` scan steps (pure, differentiable in ``params``)."""
@@ -104,12 +106,14 @@ class Rollout:
         return ~c.overflow & (c.bad_step < 0) & (c.particles.t >= self.cfg.t_end * (1 - 1e-9))
 
     def loss(self, params: Params) -> jax.Array:
-        """Smooth error: the mean over fields of the window-weighted squared error, each
-        field scaled by its exact range on the window,
+        """Smooth error: the mean over fields of a window-weighted error of r = (f_a -
+        f_exact(x_a)) / s_f, each field scaled by its exact range s_f on the window,
 
-            L = 1/4 sum_f  sum_a w_a (f_a - f_exact(x_a))^2 / (s_f^2 sum_a w_a),
+            L = 1/4 sum_f  sum_a w_a g(r_a) / sum_a w_a,
 
-        with w_a = sigmoid((x_a - A)/d) sigmoid((B - x_a)/d), d = ``smooth_width``, so that
+        with g(r) = sqrt(r^2 + delta^2) - delta (smoothed L1, ``loss_kind="l1"``, the
+        default, delta = ``huber``) or g(r) = r^2 (``loss_kind="mse"``), and
+        w_a = sigmoid((x_a - A)/d) sigmoid((B - x_a)/d), d = ``smooth_width``, so that
         particles entering or leaving the window change L smoothly.
         """
         p, c = self.final(params)
@@ -125,7 +129,12 @@ class Rollout:
         got, ref = self.fields(p), self.exact_at(x)
         total = 0.0
         for k in FIELDS:
-            total = total + jnp.sum(w * (got[k] - ref[k]) ** 2) / self.scales[k] ** 2
+            r = (got[k] - ref[k]) / self.scales[k]
+            if self.loss_kind == "mse":
+                err = r**2
+            else:  # pseudo-Huber: |r| away from 0, smooth at 0
+                err = jnp.sqrt(r**2 + self.huber**2) - self.huber
+            total = total + jnp.sum(w * err)
         return total / (len(FIELDS) * jnp.sum(w))
 
     def l1(self, params: Params) -> dict[str, jax.Array]:
@@ -476,6 +485,7 @@ def calibrate(
     check_points: tuple = ((1.0, 1.0), (0.6, 1.4), (0.8, 0.6)),
     eps: float = 1e-6,
     heldout: bool = True,
+    heldout_max_steps: int = 100_000,
     out=None,
     progress=None,
 ) -> dict:
@@ -526,9 +536,17 @@ def calibrate(
     if heldout:
         rows = []
         for name, prob in heldout_problems(cfg).items():
-            d = st.run(prob.replace(alpha=cfg.alpha, beta=cfg.beta))["l1"]
-            c = st.run(prob.replace(alpha=final["alpha"], beta=final["beta"]))["l1"]
-            rows.append({"problem": name, "l1_default": d, "l1_calibrated": c})
+            row = {"problem": name}
+            for key, (a, b) in (
+                ("default", (cfg.alpha, cfg.beta)),
+                ("calibrated", (final["alpha"], final["beta"])),
+            ):
+                try:
+                    r = st.run(prob.replace(alpha=a, beta=b), max_steps=heldout_max_steps)
+                    row[f"l1_{key}"], row[f"steps_{key}"] = r["l1"], r["steps"]
+                except integrate.SimulationError as err:  # a failure is a result: report it
+                    row[f"l1_{key}"], row[f"error_{key}"] = None, str(err)
+            rows.append(row)
         summary["heldout"] = rows
     summary["wall_s"] = time.perf_counter() - t0
     if out is not None:

@@ -162,7 +162,7 @@ def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
     cfg.validate()
     bar = Progress(not args.quiet, "shock-tube")
     try:
-        res = st.run(cfg, out=args.out, progress=bar)
+        res = st.run(cfg, out=args.out, progress=bar, animate=args.animate)
     finally:
         bar.close()
     book_problem = (
@@ -262,10 +262,17 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         )
     for row in res.get("heldout", []):
         d, c = row["l1_default"], row["l1_calibrated"]
+
+        def fmt(l1, k):
+            return f"{l1[k]:.5f}" if l1 is not None else "failed"
+
         print(
-            f"held out {row['problem']}: L1 rho {d['rho']:.5f} -> {c['rho']:.5f}, "
-            f"v {d['v']:.5f} -> {c['v']:.5f}"
+            f"held out {row['problem']}: L1 rho {fmt(d, 'rho')} -> {fmt(c, 'rho')}, "
+            f"v {fmt(d, 'v')} -> {fmt(c, 'v')}"
         )
+        for key in ("default", "calibrated"):
+            if f"error_{key}" in row:
+                print(f"  with the {key} parameters the run failed: {row[f'error_{key}']}")
     for kind, path in res.get("files", {}).items():
         print(f"wrote {kind}: {path}")
     print(
@@ -334,6 +341,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     ns = build_parser().parse_args(["shock-tube"])
     ns.out = args.out or output.get("out")
     ns.json, ns.quiet, ns.float32 = args.json, args.quiet, cfg.dtype == "float32"
+    ns.animate = args.animate
     ns.book = False
     return cmd_shock_tube(ns, cfg=cfg)
 
@@ -343,10 +351,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("shock-tube", help="the 1D shock tube against the exact solution")
     _add_shock_tube_options(p)
+    p.add_argument("--animate", action="store_true", help="with --out, also write a GIF")
     p.set_defaults(func=cmd_shock_tube)
     p = sub.add_parser("run", help="run a scene file (TOML)")
     p.add_argument("file", help="scene file, e.g. experiments/scenes/sod.toml")
     _add_run_options(p)
+    p.add_argument("--animate", action="store_true", help="with --out, also write a GIF")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("calibrate", help="fit alpha, beta by autodiff through the rollout")
     _add_shock_tube_options(p)

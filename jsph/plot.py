@@ -120,3 +120,25 @@ def sweep_heatmap(out, sw: dict, name: str = "calibration_sweep") -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def shock_tube_animation(out, cfg, frames: list[dict], name: str = "shock_tube") -> Path:
+    """A GIF of the run: every saved frame's profiles against the exact solution."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    out = Path(out)
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6), constrained_layout=True)
+
+    def draw(i):
+        for ax in np.ravel(axes):
+            ax.clear()
+        fr = frames[i]
+        if fr["t"] > 0:
+            shock_tube_axes(axes, cfg, fr)
+        fig.suptitle(f"t = {fr['t']:.4f}")
+
+    anim = FuncAnimation(fig, draw, frames=range(1, len(frames)), interval=150)
+    path = out / f"{name}.gif"
+    anim.save(path, writer=PillowWriter(fps=8))
+    plt.close(fig)
+    return path

@@ -68,6 +68,7 @@ def test_fit_rejects_non_positive_start(book):
         cal.fit(book, alpha=0.0, beta=1.0, iterations=1)
 
 
+@pytest.mark.slow
 def test_cli_calibrate_json(tmp_path):
     r = subprocess.run(
         [

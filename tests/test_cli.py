@@ -15,7 +15,7 @@ def run_cli(*args):
 
 
 def test_shock_tube_json_and_outputs(tmp_path):
-    r = run_cli("shock-tube", "--book", "--out", str(tmp_path), "--json", "--quiet")
+    r = run_cli("shock-tube", "--book", "--out", str(tmp_path), "--json", "--quiet", "--animate")
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("n_particles", "steps", "t_end", "compile_s", "wall_s", "l1"):
@@ -36,6 +36,8 @@ def test_shock_tube_json_and_outputs(tmp_path):
     l1 = st.l1_errors(st.BOOK, fr)
     assert l1 == pytest.approx(summary["l1"], rel=1e-12)
     assert (tmp_path / "shock_tube.png").stat().st_size > 10_000
+    assert (tmp_path / "shock_tube.gif").stat().st_size > 10_000
+    assert (tmp_path / "shock_tube.xdmf").exists()
 
 
 def test_bad_input_gives_one_line_and_no_traceback():

@@ -214,19 +214,29 @@ def l1_errors(cfg: ShockTube, fr: dict) -> dict[str, float]:
     return {k: float(np.mean(np.abs(got[k] - ex[k]))) for k in FIELDS}
 
 
-def run(cfg: ShockTube = DEFAULT, *, out=None, progress=None, quiet: bool = True) -> dict:
+def run(
+    cfg: ShockTube = DEFAULT,
+    *,
+    out=None,
+    progress=None,
+    animate: bool = False,
+    max_steps: int = 1_000_000,
+) -> dict:
     """Run the shock tube and measure it.
 
     Returns a dict with ``n_particles`` (mobile), ``n_boundary``, ``steps``, ``t_end``,
     ``compile_s``, ``wall_s``, ``l1`` ({rho, v, p, e}), the conservation drifts and, with
-    ``out``, the paths written.  The final frame is under the key ``"final"`` (numpy arrays).
+    ``out``, the paths written (``animate`` adds a GIF of the frames).  The final frame is
+    under the key ``"final"`` (numpy arrays).
     """
     t0 = time.perf_counter()
     # exact star state first: a vacuum-generating problem fails before anything compiles
     cfg.validate()
     exact.star_state(cfg.left, cfg.right, cfg.gamma)
     scene, particles, params = build(cfg)
-    res = integrate.run(scene, particles, params, t_end=cfg.t_end, progress=progress)
+    res = integrate.run(
+        scene, particles, params, t_end=cfg.t_end, progress=progress, max_steps=max_steps
+    )
     first, final = res.frames[0], res.frames[-1]
     mob = final["mobile"]
 
@@ -257,4 +267,6 @@ def run(cfg: ShockTube = DEFAULT, *, out=None, progress=None, quiet: bool = True
             "hdf5": str(io.write_frames(out, "shock_tube", res.frames, meta=summary)),
             "figure": str(plot.shock_tube_figure(out, cfg, final, summary["l1"])),
         }
+        if animate:
+            summary["files"]["animation"] = str(plot.shock_tube_animation(out, cfg, res.frames))
     return summary

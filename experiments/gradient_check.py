@@ -1,0 +1,67 @@
+"""Autodiff against central differences through whole shock-tube rollouts (float64).
+
+    python experiments/gradient_check.py [--out experiments/results]
+
+At three (alpha, beta) points, over the book's 40-step case and a 400-step run of the same
+case (dt = 0.0005), and the FD error curve against the step eps at (1, 1), to show where
+central differences settle.  Writes gradient_check.md and gradient_check.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from jsph import calibrate as cal  # noqa: E402
+from jsph.scenes import shock_tube as st  # noqa: E402
+
+POINTS = [(1.0, 1.0), (0.6, 1.4), (0.8, 0.6)]
+EPS = 1e-6
+EPS_CURVE = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="experiments/results")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "| rollout | alpha | beta | dL/dalpha (AD) | dL/dbeta (AD) | rel. error vs FD |",
+        "|---|---|---|---|---|---|",
+    ]
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    for name, cfg in (("40 steps (book)", st.BOOK), ("400 steps", st.BOOK.replace(dt=0.0005))):
+        r = cal.prepare(cfg)
+        g = cal.grad_check(r, POINTS, eps=EPS)
+        for row in g["points"]:
+            lines.append(
+                f"| {name} | {row['alpha']} | {row['beta']} | {row['grad'][0]:.6e} | "
+                f"{row['grad'][1]:.6e} | {row['rel_err']:.2e} |"
+            )
+            print(lines[-1], flush=True)
+        curve = cal.fd_error_curve(r, (1.0, 1.0), EPS_CURVE)
+        ax.loglog([c["eps"] for c in curve], [c["rel_err"] for c in curve], "o-", label=name)
+    ax.axvline(EPS, color="0.5", ls="--", lw=0.8, label=f"eps used = {EPS:g}")
+    ax.set(
+        xlabel="relative FD step eps",
+        ylabel="max |FD - AD| / |AD|",
+        title="central differences against autodiff, (α, β) = (1, 1)",
+    )
+    ax.legend()
+    fig.savefig(out / "gradient_check.png", dpi=120)
+    (out / "gradient_check.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
