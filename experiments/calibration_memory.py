@@ -49,7 +49,7 @@ def main() -> None:
     for n in map(int, args.steps.split(",")):
         for remat in ("none", "chunk", "step"):
             if remat == "none" and n > 400:
-                # every step's residuals kept: ~ n x 40 arrays of [N, K] floats, tens of GB
+                # every step's residuals kept: 2.3 GB of XLA temp buffers at 400 steps, so ~23 GB
                 print(f"steps={n} remat=none skipped: it would not fit in 24 GB")
                 continue
             r = subprocess.run(
