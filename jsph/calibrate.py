@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import exact, integrate
+from . import integrate
 from .neighbours import SortedNeighbours
 from .scenes import shock_tube as st
 from .state import Params
@@ -97,9 +97,7 @@ class Rollout:
         return {"rho": p.rho, "v": p.v[:, 0], "p": pres, "e": p.e}
 
     def exact_at(self, x):
-        cfg = self.cfg
-        ex = exact.sample(x, cfg.t_end, exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
-        return {"rho": ex["rho"], "v": ex["u"], "p": ex["p"], "e": ex["e"]}
+        return st.exact_fields(self.cfg, x, self.cfg.t_end)
 
     def valid(self, c: integrate.Carry) -> jax.Array:
         """True when a rollout gave an honest answer: no overflow, finite, reached t_end."""
@@ -143,12 +141,7 @@ class Rollout:
         return {k: jnp.where(self.valid(c), v, jnp.nan) for k, v in self._l1_of(p).items()}
 
     def _l1_of(self, p) -> dict[str, jax.Array]:
-        x = p.x[:, 0]
-        a, b = self.cfg.window
-        sel = p.mobile & (x >= a) & (x <= b)
-        got, ref = self.fields(p), self.exact_at(x)
-        n = jnp.sum(sel)
-        return {k: jnp.sum(jnp.where(sel, jnp.abs(got[k] - ref[k]), 0.0)) / n for k in FIELDS}
+        return st.window_l1(self.cfg, p.x[:, 0], p.mobile, self.fields(p), self.cfg.t_end)
 
 
 def prepare(
@@ -177,8 +170,7 @@ def prepare(
     nbrs = search.with_capacity(particles.x, rc, math.ceil(capacity * nbrs.idx.shape[1]))
     # scales: the range of each exact field over the window
     xs = np.linspace(*cfg.window, 4001)
-    ex = exact.sample(xs, cfg.t_end, exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
-    ex = {"rho": ex["rho"], "v": ex["u"], "p": ex["p"], "e": ex["e"]}
+    ex = st.exact_fields(cfg, xs, cfg.t_end)
     scales = {}
     for k in FIELDS:
         rng = float(np.ptp(np.asarray(ex[k])))

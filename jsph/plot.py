@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import exact  # noqa: E402
+from .scenes import shock_tube as st  # noqa: E402
 
 __all__ = ["shock_tube_figure", "shock_tube_axes"]
 
@@ -27,9 +27,8 @@ def shock_tube_axes(axes, cfg, fr: dict, l1: dict | None = None, label: str = "S
     x = fr["x"][:, 0]
     mob = fr["mobile"]
     xs = np.linspace(x.min(), x.max(), 2000)
-    ex = exact.sample(xs, fr["t"], exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
-    ref = {"rho": ex["rho"], "v": ex["u"], "p": ex["p"], "e": ex["e"]}
-    got = {"rho": fr["rho"], "v": fr["v"][:, 0], "p": fr["p"], "e": fr["e"]}
+    ref = st.exact_fields(cfg, xs, fr["t"])
+    got = st.frame_fields(fr)
     for ax, k in zip(np.ravel(axes), ("rho", "v", "p", "e"), strict=True):
         ax.axvspan(*cfg.window, color="0.93", zorder=0)
         ax.plot(xs, np.asarray(ref[k]), "k-", lw=1.2, label="exact")
@@ -83,12 +82,7 @@ def before_after(out, cfg, before: dict, after: dict, name: str = "calibration_p
     shock_tube_axes(axes, cfg, before["final"], None, label=f"before α={a0:.3g} β={b0:.3g}")
     x = after["final"]["x"][:, 0]
     mob = after["final"]["mobile"]
-    got = {
-        "rho": after["final"]["rho"],
-        "v": after["final"]["v"][:, 0],
-        "p": after["final"]["p"],
-        "e": after["final"]["e"],
-    }
+    got = st.frame_fields(after["final"])
     for ax, k in zip(np.ravel(axes), ("rho", "v", "p", "e"), strict=True):
         ax.plot(x[mob], got[k][mob], ".", ms=3, label=f"after α={a1:.3g} β={b1:.3g}")
         ax.set_title(f"L1({k}): {before['l1'][k]:.4f} → {after['l1'][k]:.4f}", fontsize=9)

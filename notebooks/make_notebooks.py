@@ -42,7 +42,7 @@ for name, r in [("book", book), ("default", default)]:
 plot.shock_tube_axes(axes, st.DEFAULT, book["final"], label="book")
 for ax, k in zip(axes.ravel(), ("rho", "v", "p", "e")):
     f = default["final"]
-    val = {"rho": f["rho"], "v": f["v"][:, 0], "p": f["p"], "e": f["e"]}[k]
+    val = st.frame_fields(f)[k]
     ax.plot(f["x"][f["mobile"], 0], val[f["mobile"]], ".", ms=3, label="jsph default")
 axes[0, 0].legend(fontsize=8);""",
     ),

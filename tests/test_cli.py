@@ -91,18 +91,29 @@ def test_python_api_matches_cli_defaults():
 
 def test_progress_bar_on_a_terminal_only():
     import os
-    import pty
 
-    out = []
-
-    def read(fd):
-        data = os.read(fd, 65536)
-        out.append(data)
-        return data
-
-    pid_status = pty.spawn([sys.executable, "-m", "jsph", "shock-tube", "--book"], read)
-    text = b"".join(out).decode(errors="replace")
-    assert os.waitstatus_to_exitcode(pid_status) == 0
+    # a pseudo-terminal for the child's stderr; Popen's fork+exec is safe beside JAX threads
+    master, slave = os.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jsph", "shock-tube", "--book"],
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        stdin=subprocess.DEVNULL,
+    )
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.communicate(timeout=600)
+    os.close(master)
+    text = b"".join(chunks).decode(errors="replace")
+    assert proc.returncode == 0
     assert "shock-tube [" in text and "100.0%" in text
     piped = run_cli("shock-tube", "--book")
     assert "shock-tube [" not in piped.stderr + piped.stdout

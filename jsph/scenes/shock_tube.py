@@ -20,7 +20,18 @@ from ..eos import IdealGas
 from ..scene import DENSITY_FORMS, Scene
 from ..state import Params, Particles
 
-__all__ = ["ShockTube", "BOOK", "DEFAULT", "build", "run", "l1_errors", "FIELDS"]
+__all__ = [
+    "ShockTube",
+    "BOOK",
+    "DEFAULT",
+    "build",
+    "run",
+    "l1_errors",
+    "window_l1",
+    "exact_fields",
+    "frame_fields",
+    "FIELDS",
+]
 
 FIELDS = ("rho", "v", "p", "e")
 ENDS = ("free", "fixed")
@@ -201,17 +212,36 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
     return scene, particles, params
 
 
+def exact_fields(cfg: ShockTube, x, t: float) -> dict:
+    """rho, v, p, e of the exact solution of ``cfg``'s Riemann problem at positions x, time t."""
+    ex = exact.sample(x, t, exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
+    return {"rho": ex["rho"], "v": ex["u"], "p": ex["p"], "e": ex["e"]}
+
+
+def window_l1(cfg: ShockTube, x, mobile, got: dict, t: float) -> dict:
+    """Mean |got - exact| of rho, v, p, e over the mobile particles with A <= x <= B.
+
+    Pure ``jnp`` (jit-able, differentiable); NaN when no particle is inside the window.
+    """
+    a, b = cfg.window
+    sel = mobile & (x >= a) & (x <= b)
+    ref = exact_fields(cfg, x, t)
+    n = jnp.sum(sel)
+    return {k: jnp.sum(jnp.where(sel, jnp.abs(got[k] - ref[k]), 0.0)) / n for k in FIELDS}
+
+
+def frame_fields(fr: dict) -> dict:
+    """rho, v (the x component), p, e of a frame."""
+    return {"rho": fr["rho"], "v": fr["v"][:, 0], "p": fr["p"], "e": fr["e"]}
+
+
 def l1_errors(cfg: ShockTube, fr: dict) -> dict[str, float]:
     """Mean |SPH - exact| of rho, v, p, e over the mobile particles inside the window."""
     x = fr["x"][:, 0]
-    sel = fr["mobile"] & (x >= cfg.window[0]) & (x <= cfg.window[1])
-    if not sel.any():
+    if not (fr["mobile"] & (x >= cfg.window[0]) & (x <= cfg.window[1])).any():
         raise ValueError(f"no particles inside the window {cfg.window}")
-    ex = exact.sample(x[sel], fr["t"], exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
-    ex = {k: np.asarray(v) for k, v in ex.items()}
-    ex["v"] = ex.pop("u")
-    got = {"rho": fr["rho"][sel], "v": fr["v"][sel, 0], "p": fr["p"][sel], "e": fr["e"][sel]}
-    return {k: float(np.mean(np.abs(got[k] - ex[k]))) for k in FIELDS}
+    l1 = window_l1(cfg, x, fr["mobile"], frame_fields(fr), fr["t"])
+    return {k: float(v) for k, v in l1.items()}
 
 
 def run(
