@@ -387,12 +387,13 @@ def run(
     )
 
 
-def total_energy(p: Particles) -> Array:
-    """sum_a m_a (v_a^2 / 2 + e_a) over the mobile particles."""
-    ke = 0.5 * jnp.sum(p.v * p.v, axis=-1)
-    return jnp.sum(jnp.where(p.mobile, p.m * (ke + p.e), 0.0))
+def total_energy(m, v, e, mobile) -> float:
+    """sum_a m_a (|v_a|^2 / 2 + e_a) over the mobile particles (arrays of a state or frame)."""
+    m, v, e, mob = (np.asarray(a) for a in (m, v, e, mobile))
+    return float(np.sum(np.where(mob, m * (0.5 * np.sum(v * v, axis=-1) + e), 0.0)))
 
 
-def total_momentum(p: Particles) -> Array:
-    """sum_a m_a v_a over the mobile particles."""
-    return jnp.sum(jnp.where(p.mobile[:, None], p.m[:, None] * p.v, 0.0), axis=0)
+def total_momentum(m, v, mobile) -> np.ndarray:
+    """sum_a m_a v_a over the mobile particles (arrays of a state or frame)."""
+    m, v, mob = (np.asarray(a) for a in (m, v, mobile))
+    return np.sum(np.where(mob[:, None], m[:, None] * v, 0.0), axis=0)

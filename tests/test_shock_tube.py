@@ -59,7 +59,7 @@ def test_energy_and_mass_conserved(which, request):
 def test_book_momentum_conserved_to_roundoff(book):
     # free ends: no external force, so total momentum stays at its initial value, zero
     final = book["frames"][-1]
-    mom = np.sum(final["m"] * final["v"][:, 0])
+    mom = integrate.total_momentum(final["m"], final["v"], final["mobile"])[0]
     scale = np.sum(final["m"] * np.abs(final["v"][:, 0]))
     assert abs(mom) < 1e-12 * scale
 
@@ -81,8 +81,7 @@ def test_default_momentum_pairwise_and_wall_impulse(default):
     assert abs(total) < 1e-12 * float(jnp.sum(q.m * jnp.abs(a[:, 0])))
     # the fixed ends hold the initial pressures, so the fluid gains (p_L - p_R) t of momentum
     final = default["frames"][-1]
-    mob = final["mobile"]
-    mom = np.sum(final["m"][mob] * final["v"][mob, 0])
+    mom = integrate.total_momentum(final["m"], final["v"], final["mobile"])[0]
     expected = (st.DEFAULT.left[2] - st.DEFAULT.right[2]) * 0.2
     assert mom == pytest.approx(expected, rel=1e-3)
 

@@ -270,10 +270,7 @@ def run(
     first, final = res.frames[0], res.frames[-1]
     mob = final["mobile"]
 
-    def energy(fr):
-        return float(np.sum(fr["m"][mob] * (0.5 * fr["v"][mob, 0] ** 2 + fr["e"][mob])))
-
-    e0, e1 = energy(first), energy(final)
+    e0, e1 = (integrate.total_energy(f["m"], f["v"], f["e"], mob) for f in (first, final))
     summary = {
         "n_particles": int(mob.sum()),
         "n_boundary": int((~mob).sum()),
