@@ -35,6 +35,10 @@ __all__ = [
     "grad_check",
     "sweep",
     "heldout_problems",
+    "WallRollout",
+    "prepare_walls",
+    "wall_grad_check",
+    "fit_wall_strength",
 ]
 
 FIELDS = st.FIELDS
@@ -555,3 +559,121 @@ def calibrate(
             "profiles": str(plot.before_after(out, start, before, after)),
         }
     return summary
+
+
+# --- the wall-force strength D of eq. (12) ------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class WallRollout:
+    """A wall-bounded gas at rest (``scenes.box`` with Lennard-Jones walls), all fixed but D.
+
+    ``loss(log_d)`` after ``n_steps`` steps (steps past t_end are no-ops):
+
+        L = mean_near ((rho_a - <rho>_core) / rho_0)^2 + mean_fluid |v_a|^2 / c_0^2
+            + 10 sum_fluid relu(-d_a / s)^2
+
+    the near-wall density error against the core, the kinetic energy the wall stirred up,
+    and a leakage penalty (d_a the signed distance into the fluid, s the spacing).  NaN when
+    the rollout overflowed its neighbour list or did not reach t_end.
+    """
+
+    scene: Any
+    search: Any
+    particles: Any
+    nbrs: Any
+    base: Params
+    n_steps: int
+    t_end: float
+    near: Any  # [N] bool: fluid within two spacings of a wall at t = 0
+    core: Any  # [N] bool: fluid farther than four spacings from every wall
+    spacing: float
+    c0: float
+
+    def final(self, log_d) -> integrate.Carry:
+        prm = self.base._replace(wall_d=jnp.exp(log_d))
+        step = jax.checkpoint(integrate.make_step(self.scene, self.search))
+        c = integrate.start_carry(
+            self.scene, self.search, self.particles, self.nbrs, prm, self.t_end
+        )
+        return integrate.scan_steps(step, c, prm, self.n_steps)
+
+    def loss_of(self, c: integrate.Carry):
+        p = integrate.density_at(self.scene, self.search, c.particles, c.nbrs, self.base)
+        fluid = self.particles.mobile
+        rho0 = self.particles.rho[0]
+        core_rho = jnp.sum(jnp.where(self.core, p.rho, 0.0)) / jnp.sum(self.core)
+        near = jnp.sum(jnp.where(self.near, ((p.rho - core_rho) / rho0) ** 2, 0.0)) / jnp.sum(
+            self.near
+        )
+        ke = jnp.sum(jnp.where(fluid, jnp.sum(p.v**2, -1), 0.0)) / jnp.sum(fluid) / self.c0**2
+        dist = jnp.min(jnp.stack([s.distance(p.x) for s in self.scene.walls.surfaces]), axis=0)
+        leak = jnp.sum(jnp.where(fluid, jax.nn.relu(-dist / self.spacing) ** 2, 0.0))
+        loss = near + ke + 10.0 * leak
+        ok = ~c.overflow & (c.particles.t >= self.t_end * (1 - 1e-9)) & (c.bad_step < 0)
+        return jnp.where(ok, loss, jnp.nan)
+
+    def loss(self, log_d):
+        return self.loss_of(self.final(log_d))
+
+
+def prepare_walls(*, n: int = 12, t_end: float = 0.2, wall_d: float = 1.0) -> WallRollout:
+    """The 2D LJ-walled box of ``scenes.box`` as a ``WallRollout`` (host: counts the steps)."""
+    from .scenes import box
+
+    scene, p, base, search = box.build(dim=2, n=n, boundary="lj", wall_d=wall_d)
+    res = integrate.run(scene, p, base, t_end=t_end, search=search, keep_frames=False)
+    nbrs = integrate.allocate(scene, search, p, extra=8)
+    s = 1.0 / n
+    dist = np.min(np.stack([np.asarray(w.distance(p.x)) for w in scene.walls.surfaces]), axis=0)
+    fluid = np.asarray(p.mobile)
+    if not (fluid & (dist > 4 * s)).any():
+        raise ValueError(
+            f"n={n} leaves no core (fluid over 4 spacings from the walls): use n >= 10"
+        )
+    c0 = float(scene.eos.sound_speed(p.rho[:1], p.e[:1])[0])
+    return WallRollout(
+        scene=scene,
+        search=search,
+        particles=p,
+        nbrs=nbrs,
+        base=base,
+        n_steps=int(res.steps * 1.5) + 5,
+        t_end=t_end,
+        near=jnp.asarray(fluid & (dist < 2 * s)),
+        core=jnp.asarray(fluid & (dist > 4 * s)),
+        spacing=s,
+        c0=c0,
+    )
+
+
+def wall_grad_check(wr: WallRollout, d: float, eps: float = 1e-6) -> dict:
+    """d loss / d log D by autodiff against a central difference (relative step eps)."""
+    f = jax.jit(wr.loss)
+    g = float(jax.jit(jax.grad(wr.loss))(jnp.log(d)))
+    x = float(np.log(d))
+    step = eps * max(abs(x), 1.0)
+    fd = (float(f(x + step)) - float(f(x - step))) / (2 * step)
+    return {"D": d, "grad": g, "fd": fd, "rel_err": abs(g - fd) / max(abs(fd), 1e-300), "eps": eps}
+
+
+def fit_wall_strength(
+    wr: WallRollout, d0: float, *, iterations: int = 15, lr: float = 0.3, progress=None
+) -> dict:
+    """Fit log D with optax Adam; returns the history and D, loss before and after."""
+    vg = jax.jit(jax.value_and_grad(wr.loss))
+    opt = optax.adam(lr)
+    theta = jnp.log(jnp.asarray(d0, wr.particles.x.dtype))
+    state = opt.init(theta)
+    hist = []
+    for it in range(iterations + 1):
+        val, g = vg(theta)
+        hist.append({"iter": it, "D": float(jnp.exp(theta)), "loss": float(val)})
+        if progress is not None:
+            progress(hist[-1])
+        if not np.isfinite(float(val)) or it == iterations:
+            break
+        upd, state = opt.update(g, state)
+        theta = optax.apply_updates(theta, upd)
+    best = min((h for h in hist if np.isfinite(h["loss"])), key=lambda h: h["loss"])
+    return {"history": hist, "before": hist[0], "best": best}

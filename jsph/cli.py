@@ -346,6 +346,67 @@ def cmd_run(args: argparse.Namespace) -> int:
     return cmd_shock_tube(ns, cfg=cfg)
 
 
+def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    from .scenes import pipe_shock_tube as pst
+
+    cfg = pst.PipeShockTube(
+        boundary=args.boundary,
+        scale=args.scale,
+        radius=args.radius,
+        alpha=args.alpha,
+        beta=args.beta,
+        wall_d=args.wall_d,
+        t_end=args.t_end,
+        dtype="float32" if args.float32 else "float64",
+    )
+    cfg.validate()
+    bar = Progress(not args.quiet, f"pipe-shock-tube ({cfg.boundary})")
+    try:
+        res = pst.run(cfg, out=args.out, progress=bar, with_1d=not args.no_1d)
+    finally:
+        bar.close()
+    print(
+        f"3D pipe shock tube, boundary {cfg.boundary}: {res['n_particles']} fluid particles "
+        f"({res['n_mobile']} moving), {res['n_boundary']} wall particles, "
+        f"{res['n_ghost_slots']} ghost slots; {res['steps']} steps to t = {res['t_end']:.4g}; "
+        f"compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s "
+        f"({res['s_per_step']:.3f} s/step, {res['rebuilds']} list rebuilds)"
+    )
+    print(
+        f"leaked through the wall: {res['leaked']} particles"
+        + (
+            f" ({res['reflections']} crossings turned back by reflection)"
+            if res["reflections"]
+            else ""
+        )
+    )
+    rows = ["| field | L1 core (r < R/2) | L1 all | L1 1D, same resolution | core / 1D |"]
+    rows.append("|---|---|---|---|---|")
+    for k in ("rho", "v", "p", "e"):
+        one = res.get("l1_1d", {}).get(k)
+        rows.append(
+            f"| {k} | {res['l1_core'][k]:.5f} | {res['l1_all'][k]:.5f} | "
+            + (f"{one:.5f} | {res['l1_core'][k] / one:.2f} |" if one else "- | - |")
+        )
+    print("\n".join(rows))
+    pl = res["plateau"]
+    if pl["u_core_mean"] is not None:
+        print(
+            f"velocity plateau (core, z in [{pl['z_range'][0]:.3f}, {pl['z_range'][1]:.3f}]): "
+            f"{pl['u_core_mean']:.4f} against u* = {pl['u_star']:.4f} "
+            f"({100 * pl['rel_error']:.2f} %)"
+        )
+    for kind, path in res.get("files", {}).items():
+        print(f"wrote {kind}: {path}")
+    if args.json:
+        drop = ("final",)
+        print(json.dumps({k: v for k, v in res.items() if k not in drop}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jsph", description="jsph: differentiable SPH in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -353,6 +414,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_shock_tube_options(p)
     p.add_argument("--animate", action="store_true", help="with --out, also write a GIF")
     p.set_defaults(func=cmd_shock_tube)
+    p = sub.add_parser("pipe-shock-tube", help="the 3D shock tube in a pipe with walls")
+    p.add_argument("--boundary", default="ghost", help="ghost, dynamic, lj, lj+ghost, lj+dynamic")
+    p.add_argument("--scale", type=float, default=1.0, help="particle-count multiplier")
+    p.add_argument("--radius", type=float, default=0.02, help="pipe radius R")
+    p.add_argument("--alpha", type=float, default=1.0)
+    p.add_argument("--beta", type=float, default=1.0)
+    p.add_argument("--wall-d", type=float, default=1.0, help="eq. (12) strength D")
+    p.add_argument("--t-end", type=float, default=0.2)
+    p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_pipe_shock_tube)
     p = sub.add_parser("run", help="run a scene file (TOML)")
     p.add_argument("file", help="scene file, e.g. experiments/scenes/sod.toml")
     _add_run_options(p)

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from . import boundaries as bd
 from . import neighbours as nb
 from . import physics
 from .scene import Scene
@@ -56,6 +57,8 @@ class Carry(NamedTuple):
     overflow: Array  # sticky: a neighbour buffer overflowed during this chunk
     bad_step: Array  # first step with a non-finite field, -1 if none
     dt_min: Array  # smallest dt taken
+    crossed: Array  # [N] bool, sticky: the particle has been beyond a wall surface
+    reflections: Array  # crossings turned back by reflecting walls
 
 
 def cutoff_radius(scene: Scene, h: Array) -> Array:
@@ -70,15 +73,77 @@ def smoothing_length(scene: Scene, p: Particles) -> Array:
 
 
 class Forces(NamedTuple):
-    """What one evaluation of the equations gives at a state."""
+    """What one evaluation of the equations gives at a state (rows: see ``physics``)."""
 
     pairs: physics.Pairs
     t_ab: Array  # P_a/rho_a^2 + P_b/rho_b^2 + Pi_ab per pair
-    pressure: Array
-    rho: Array
-    h: Array
-    dv: Array
+    pressure: Array  # [N]
+    rho: Array  # [N]
+    h: Array  # [N]
+    dv: Array  # [N, d]
     dt_rule: Array
+    cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
+    cols_v: Callable  # velocities -> neighbour columns (images reflected)
+    m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
+
+
+def n_rows(scene: Scene, p: Particles) -> int:
+    """Particles that need a neighbour row: all, or only the fluid when walls sit out the sums."""
+    w = scene.walls
+    if w is not None and not w.sums_include_walls():
+        return int(np.sum(np.asarray(p.kind) == bd.FLUID))
+    return p.n
+
+
+def interaction_radius(scene: Scene, h: Array) -> Array:
+    """Per-particle kernel support radius."""
+    return scene.kernel.support * h
+
+
+def allocate(scene: Scene, search, p: Particles, extra: int = 0):
+    """Allocate the neighbour list for the state ``p`` (host call)."""
+    h = smoothing_length(scene, p)
+    if isinstance(search, nb.SortedNeighbours):
+        return search.allocate(p.x, float(cutoff_radius(scene, h)), extra_capacity=extra)
+    radius = interaction_radius(scene, h)
+    rows = n_rows(scene, p)
+    if scene.walls is not None and scene.walls.ghost:
+        return bd.ghost_allocate(scene.walls, search, p.x, p.v, p.kind, radius, rows, extra)
+    return search.allocate(p.x, radius, extra_capacity=extra, rows=rows)
+
+
+def _columns(scene: Scene, search, p: Particles, nbrs, h: Array):
+    """Update the list; the neighbour columns' positions and velocities, and the maps."""
+    walls = scene.walls
+    if isinstance(search, nb.SortedNeighbours):
+        nbrs = search.update(p.x, nbrs, cutoff_radius(scene, h))
+    elif walls is not None and walls.ghost:
+        radius = interaction_radius(scene, h)
+        nbrs, xa, va = bd.ghost_update(walls, search, p.x, p.v, p.kind, nbrs, radius)
+        src = nbrs.src
+
+        def cols_v(v):
+            return jnp.concatenate([v, bd.images(walls, p.x, v, src)[1]])
+
+        m_cols = jnp.concatenate([p.m, bd.image_mass(walls, p.x, p.m, src)])
+        return nbrs, xa, va, (lambda a: bd.extend(a, src)), cols_v, m_cols
+    else:
+        nbrs = search.update(p.x, nbrs, interaction_radius(scene, h))
+    return nbrs, p.x, p.v, (lambda a: a), (lambda v: v), p.m
+
+
+def _evolves(scene: Scene, p: Particles) -> Array:
+    """Particles whose density and energy evolve: the mobile ones, and dynamic walls."""
+    if scene.walls is not None and scene.walls.dynamic:
+        return p.mobile | (p.kind == bd.WALL)
+    return p.mobile
+
+
+def _pad(a: Array, n: int) -> Array:
+    """Row results padded with zeros to all n particles."""
+    if a.shape[0] == n:
+        return a
+    return jnp.concatenate([a, jnp.zeros((n - a.shape[0],) + a.shape[1:], a.dtype)])
 
 
 def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Forces, Any]:
@@ -86,37 +151,56 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
 
     Returns the forces and the updated neighbour list.
     """
+    n = p.n
     h = smoothing_length(scene, p)
-    nbrs = search.update(p.x, nbrs, cutoff_radius(scene, h))
-    pairs = physics.geometry(p.x, h, nbrs.idx, scene.kernel, scene.dim)
+    nbrs, xa, va, cols, cols_v, m_cols = _columns(scene, search, p, nbrs, h)
+    walls = scene.walls
+    include = None
+    if walls is not None and not walls.sums_include_walls():
+        include = cols(p.kind == bd.FLUID)
+    pairs = physics.geometry(xa, cols(h), nbrs.idx, scene.kernel, scene.dim, include)
+    nr = nbrs.idx.shape[0]
     rho = p.rho
     if scene.density == "summation":
-        rho_sum = physics.summation_density(pairs, p.m, h, scene.kernel, scene.dim)
-        rho = jnp.where(p.mobile, rho_sum, p.rho)
+        rho_sum = _pad(
+            physics.summation_density(pairs, m_cols, cols(h), scene.kernel, scene.dim), n
+        )
+        rho = jnp.where(_evolves(scene, p), rho_sum, p.rho)
     pres = scene.eos.pressure(rho, p.e)
     c = scene.eos.sound_speed(rho, p.e)
-    t_ab = physics.pressure_term(pairs, pres, rho)
-    mu_max = jnp.zeros_like(rho)
+    t_ab = physics.pressure_term(pairs, cols(pres), cols(rho))
+    mu_max = jnp.zeros(nr, rho.dtype)
     if scene.viscosity:
-        pi, mu = physics.viscosity(pairs, p.v, rho, c, params)
+        pi, mu = physics.viscosity(pairs, va, cols(rho), cols(c), params)
         t_ab = t_ab + pi
         mu_max = jnp.max(mu, axis=1)
-    dv = jnp.where(p.mobile[:, None], physics.momentum_rate(pairs, p.m, t_ab), 0.0)
-    dt_rule = _dt_rule(scene, h, c, mu_max, dv, p.mobile, params)
-    return Forces(pairs, t_ab, pres, rho, h, dv, dt_rule), nbrs
+    acc = physics.momentum_rate(pairs, m_cols, t_ab)
+    if walls is not None and walls.lj:
+        wall_pair = pairs.listed & physics.gather(cols(p.kind == bd.WALL), pairs.j)
+        acc = acc + bd.lj_acceleration(
+            pairs.dx, pairs.r, wall_pair, params.wall_d, params.wall_r0, walls.n1, walls.n2
+        )
+    dv = jnp.where(p.mobile[:, None], _pad(acc, n), 0.0)
+    dt_rule = _dt_rule(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params)
+    return Forces(pairs, t_ab, pres, rho, h, dv, dt_rule, cols, cols_v, m_cols), nbrs
 
 
 def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> tuple[Array, Array]:
     """de/dt (eq. 8, plus conductivity if on) and drho/dt (eq. 7) with velocities ``v``."""
+    n = p.n
+    evolves = _evolves(scene, p)
     de = jnp.zeros_like(f.rho)
     if scene.energy:
-        de = physics.energy_rate(f.pairs, p.m, f.t_ab, v)
+        de = physics.energy_rate(f.pairs, f.m_cols, f.t_ab, f.cols_v(v))
         if scene.conductivity:
-            de = de + physics.conductivity_rate(f.pairs, p.m, p.e, f.pressure, f.rho, params)
-        de = jnp.where(p.mobile, de, 0.0)
+            de = de + physics.conductivity_rate(
+                f.pairs, f.m_cols, f.cols(p.e), f.cols(f.pressure), f.cols(f.rho), params
+            )
+        de = jnp.where(evolves, _pad(de, n), 0.0)
     drho = jnp.zeros_like(f.rho)
     if scene.density == "continuity":
-        drho = jnp.where(p.mobile, physics.continuity_rate(f.pairs, p.m, v), 0.0)
+        rate = _pad(physics.continuity_rate(f.pairs, f.m_cols, f.cols_v(v)), n)
+        drho = jnp.where(evolves, rate, 0.0)
     return de, drho
 
 
@@ -188,6 +272,12 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
             drho=drho,
             t=p.t + dt,
         )
+        reflections = carry.reflections
+        if scene.walls is not None and scene.walls.reflect:
+            fluid = q.mobile & (q.kind == bd.FLUID)
+            rx, rv, k = bd.reflect_back(scene.walls, q.x, q.v, fluid)
+            q = q._replace(x=rx, v=rv)
+            reflections = reflections + jnp.where(active, k, 0)
         q = jax.tree.map(lambda a, b: jnp.where(active, a, b), q, p)
         steps = carry.steps + active.astype(carry.steps.dtype)
         bad = jnp.where((carry.bad_step < 0) & ~_finite(q), steps, carry.bad_step)
@@ -200,9 +290,21 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
             overflow=carry.overflow | nbrs.did_buffer_overflow,
             bad_step=bad,
             dt_min=jnp.where(active, jnp.minimum(carry.dt_min, dt), carry.dt_min),
+            crossed=carry.crossed | _beyond(scene, q),
+            reflections=reflections,
         )
 
     return step
+
+
+def _beyond(scene: Scene, p: Particles) -> Array:
+    """Fluid particles beyond a wall surface (all False without walls)."""
+    if scene.walls is None:
+        return jnp.zeros(p.n, bool)
+    out = jnp.zeros(p.n, bool)
+    for s in scene.walls.surfaces:
+        out = out | (s.distance(p.x) < 0)
+    return out & (p.kind == bd.FLUID)
 
 
 def density_at(scene: Scene, search, p: Particles, nbrs, params: Params) -> Particles:
@@ -237,6 +339,8 @@ def start_carry(scene: Scene, search, particles: Particles, nbrs, params: Params
         overflow=jnp.asarray(nbrs.did_buffer_overflow),
         bad_step=jnp.asarray(-1, jnp.int32),
         dt_min=jnp.asarray(jnp.inf, dtype),
+        crossed=_beyond(scene, q),
+        reflections=jnp.asarray(0, jnp.int32),
     )
 
 
@@ -245,8 +349,7 @@ def initial_carry(
 ) -> Carry:
     """Allocate the neighbour list (unless given) and evaluate the rates at t = 0."""
     if nbrs is None:
-        h = smoothing_length(scene, particles)
-        nbrs = search.allocate(particles.x, float(cutoff_radius(scene, h)))
+        nbrs = allocate(scene, search, particles)
     key = ("start", scene, search)
     if key not in _CACHE:
         _CACHE[key] = jax.jit(lambda p, nb_, prm, te: start_carry(scene, search, p, nb_, prm, te))
@@ -286,6 +389,53 @@ class RunResult(NamedTuple):
     wall_s: float  # wall time of the run, compilation excluded
     dt_min: float
     reallocations: int
+    leaked: int = 0  # fluid particles that were beyond a wall surface at some step's end
+    reflections: int = 0  # wall crossings turned back by reflecting (ghost) walls
+    rebuilds: int = 0  # neighbour-list rebuilds (2D/3D lists; the 1D list rebuilds every step)
+
+
+def regrow(scene: Scene, search, p: Particles, nbrs):
+    """A larger neighbour list for the state ``p`` after ``nbrs`` overflowed (host call)."""
+    h = smoothing_length(scene, p)
+    if isinstance(search, nb.SortedNeighbours):
+        return search.grow(p.x, nbrs, cutoff_radius(scene, h))
+    radius = interaction_radius(scene, h)
+    try:
+        if isinstance(nbrs, bd.GhostList):
+            if bool(nbrs.overflow):
+                raise SimulationError(
+                    "more particles came within reach of the walls than the "
+                    f"ghost_capacity={scene.walls.ghost_capacity} image slots per image type"
+                )
+            gx, _ = bd.images(scene.walls, p.x, p.v, nbrs.src)
+            xa = jnp.concatenate([p.x, gx])
+            inner = search.grow(xa, nbrs.nbrs, bd.extend(radius, nbrs.src))
+            return nbrs._replace(nbrs=inner)
+        return search.grow(p.x, nbrs, radius)
+    except ValueError as err:
+        raise SimulationError(str(err)) from None
+
+
+def _check_reach(scene: Scene, search, p: Particles) -> None:
+    """Stop with a clear message when h grew beyond what the neighbour search covers."""
+    limit = getattr(search, "r_cutoff", None)
+    if limit is None:
+        return
+    h = smoothing_length(scene, p)
+    radius = np.asarray(interaction_radius(scene, h))
+    if radius.max() > limit:
+        i = int(np.argmax(radius))
+        raise SimulationError(
+            f"the kernel support of particle {i} grew to {radius[i]:.4g} (h={float(h[i]):.4g}, "
+            f"rho={float(p.rho[i]):.4g}) beyond the neighbour search's r_cutoff={limit:.4g} "
+            f"at t={float(p.t):.4g}: the density fell there; build the search with a larger "
+            "r_cutoff"
+        )
+
+
+def _rebuilds(nbrs) -> int:
+    inner = nbrs.nbrs if isinstance(nbrs, bd.GhostList) else nbrs
+    return int(getattr(inner, "rebuilds", 0))
 
 
 def frame(scene: Scene, p: Particles) -> dict:
@@ -301,6 +451,7 @@ def frame(scene: Scene, p: Particles) -> dict:
         "h": np.asarray(p.h),
         "m": np.asarray(p.m),
         "mobile": np.asarray(p.mobile),
+        "kind": np.asarray(p.kind),
     }
 
 
@@ -315,8 +466,12 @@ def run(
     max_steps: int = 1_000_000,
     progress: Callable[[float, float, int], None] | None = None,
     keep_frames: bool = True,
+    frame_dt: float | None = None,
 ) -> RunResult:
     """Integrate from ``particles.t`` to ``t_end`` in chunks of ``chunk`` steps.
+
+    Frames are kept after every chunk, or with ``frame_dt`` at the first chunk end past each
+    multiple of it (and always the last).
 
     Raises
     ------
@@ -340,7 +495,9 @@ def run(
     reallocations = 0
     while bool(carry.overflow):  # the t = 0 rates were computed from a truncated list
         reallocations += 1
-        nbrs = search.grow(carry.particles.x, carry.nbrs, cutoff_radius(scene, carry.particles.h))
+        if reallocations > 20:
+            raise SimulationError("neighbour buffer kept overflowing after 20 reallocations")
+        nbrs = regrow(scene, search, carry.particles, carry.nbrs)
         carry = initial_carry(scene, search, particles, params, t_end, nbrs)
     synced = _jitted(density_at, scene, search)
 
@@ -349,6 +506,7 @@ def run(
 
     frames = [snapshot(carry)] if keep_frames else []
     compile_s = wall = 0.0
+    rebuilds = 0
     while float(carry.particles.t) < t_end * (1 - 1e-12):
         fn, cs = compile_chunk(scene, search, chunk, carry, params)
         compile_s += cs
@@ -357,11 +515,11 @@ def run(
         jax.block_until_ready(new)
         wall += time.perf_counter() - t0
         if bool(new.overflow):  # the list was truncated: grow it and redo this chunk
+            _check_reach(scene, search, new.particles)
             reallocations += 1
             if reallocations > 20:
                 raise SimulationError("neighbour buffer kept overflowing after 20 reallocations")
-            p0 = carry.particles
-            nbrs = search.grow(p0.x, new.nbrs, cutoff_radius(scene, p0.h))
+            nbrs = regrow(scene, search, carry.particles, new.nbrs)
             carry = carry._replace(nbrs=nbrs, overflow=jnp.asarray(False))
             continue
         if int(new.bad_step) >= 0:
@@ -369,8 +527,11 @@ def run(
                 f"non-finite field at step {int(new.bad_step)} (t in "
                 f"[{float(carry.particles.t):.6g}, {float(new.particles.t):.6g}])"
             )
+        rebuilds += _rebuilds(new.nbrs) - _rebuilds(carry.nbrs)
         carry = new
-        if keep_frames:
+        t_now = float(carry.particles.t)
+        last = t_now >= t_end * (1 - 1e-12)
+        if keep_frames and (frame_dt is None or last or t_now >= frames[-1]["t"] + frame_dt):
             frames.append(snapshot(carry))
         if progress is not None:
             progress(float(carry.particles.t), t_end, int(carry.steps))
@@ -384,6 +545,9 @@ def run(
         wall_s=wall,
         dt_min=float(carry.dt_min),
         reallocations=reallocations,
+        leaked=int(np.sum(np.asarray(carry.crossed))),
+        reflections=int(carry.reflections),
+        rebuilds=rebuilds,
     )
 
 

@@ -10,7 +10,8 @@ Layout of ``<out>/<name>.h5`` (all particles, all saved frames; N is fixed over 
     /e        [F, N]      specific internal energy
     /h        [F, N]      smoothing length
     /m        [N]         mass
-    /mobile   [N]         1 for fluid particles, 0 for fixed boundary particles
+    /mobile   [N]         1 for moving particles, 0 for fixed ones (end layers, walls)
+    /kind     [N]         0 fluid, 1 wall particle
     /xyz      [F, N, 3]   positions padded with zeros to 3 components (for XDMF readers)
     /v3       [F, N, 3]   velocities padded likewise
     attrs     ``summary`` (JSON of the run's measured numbers and its configuration)
@@ -58,6 +59,8 @@ def write_frames(out, name: str, frames: list[dict], meta: dict | None = None) -
             f.create_dataset(k, data=np.concatenate([a, pad], axis=2), compression="gzip")
         f.create_dataset("m", data=frames[-1]["m"])
         f.create_dataset("mobile", data=frames[-1]["mobile"].astype(np.int8))
+        kind = frames[-1].get("kind", np.zeros(len(frames[-1]["m"]), np.int8))
+        f.create_dataset("kind", data=np.asarray(kind).astype(np.int8))
         if meta is not None:
             f.attrs["summary"] = json.dumps(_jsonable(meta))
     write_xdmf(path)
@@ -102,7 +105,7 @@ def write_xdmf(h5path) -> Path:
             f'<Attribute Name="v" AttributeType="Vector" Center="Node">'
             f"{_slab(name, 'v3', i, *info['v3'])}</Attribute>"
         )
-        for k in ("m", "mobile"):
+        for k in ("m", "mobile", "kind"):
             shape, dtype = info[k]
             kind = "Float" if np.dtype(dtype).kind == "f" else "Int"
             attrs.append(

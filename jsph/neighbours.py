@@ -4,9 +4,17 @@ the value ``N`` (one past the last particle) marks an empty slot.  Self-pairs ar
 * 1D: jax-md's cell lists refuse dimension 1, so the line is searched by sorting:
   ``argsort`` + two ``searchsorted`` give each particle's window of candidates in
   O(N log N), exactly (no candidate beyond the cutoff, none missed).
-* 2D/3D: jax-md cell lists (imported lazily, ``import jax_md`` costs seconds), with a box
-  checked to be at least 3 cutoffs on every side, because jax-md silently falls back to an
-  all-pairs search otherwise.
+* 2D/3D, ``GridNeighbours`` (the default): a cell search by sorting.  Particles are sorted by
+  cell (z fastest), so each column of 3 (or 5) neighbouring cells along the last axis is one
+  contiguous run of the sorted order; candidates are gathered run by run, tested against the
+  search radius and compacted into K slots, in row blocks so memory stays bounded.  The list
+  keeps the positions it was built at and rebuilds (inside the jitted step, ``lax.cond``)
+  only when some point has moved more than half the skin.
+* 2D/3D, ``CellNeighbours``: jax-md cell lists (imported lazily, ``import jax_md`` costs
+  seconds), with a box checked to be at least 3 cutoffs on every side, because jax-md
+  silently falls back to an all-pairs search otherwise.  Measured on the 3D pipe (140 000
+  points, 4:1 density jump, 2 cores): ``allocate`` took 86 s and the first ``update`` ran
+  out of memory asking for 27 GB, so the grid search is the one scenes use.
 
 Both kinds expose ``allocate(x)`` (host, sizes the buffer) and ``update(x, nbrs)`` (pure,
 jit-able) and carry ``did_buffer_overflow``: a list whose buffer was too small is truncated,
@@ -15,14 +23,25 @@ so callers must check that flag and reallocate (see ``integrate.rollout``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-__all__ = ["SortedList", "SortedNeighbours", "CellNeighbours", "brute_force", "make", "pairs_of"]
+__all__ = [
+    "SortedList",
+    "SortedNeighbours",
+    "GridList",
+    "GridNeighbours",
+    "CellNeighbours",
+    "brute_force",
+    "make",
+    "pairs_of",
+]
 
 
 class SortedList(NamedTuple):
@@ -84,6 +103,227 @@ class SortedNeighbours:
         return self._build(jnp.asarray(x), cutoff, int(np.ceil(need * self.capacity_multiplier)))
 
 
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class GridList:
+    """A 2D/3D neighbour list built by the sorted cell search (``GridNeighbours``).
+
+    ``idx`` has one row per query point (the first ``rows`` points) and N_points marks an
+    empty slot.  ``ref`` and ``ref_radius`` are the positions and the (inflated) radii it
+    was built with.
+    """
+
+    idx: Array  # [R, K] int
+    ref: Array  # [M, d] positions at the last build
+    ref_radius: Array  # [M] radii the list covers (the build's radii times 1 + margin)
+    did_buffer_overflow: Array  # sticky: a row or a cell run exceeded its buffer
+    max_count: Array  # the largest neighbour count seen at a build
+    max_run: Array  # the largest cell-run occupancy seen at a build
+    rebuilds: Array  # builds since allocation
+    run_cap: int = field(metadata=dict(static=True), default=1)
+
+
+@dataclass(frozen=True)
+class GridNeighbours:
+    """Cell search by sorting in 2D or 3D, with a skin (see the module docstring).
+
+    A pair (a, b) is listed when |x_ab| < (R_a + R_b) / 2 + skin, with R the per-point
+    interaction radius (kernel support times h) inflated by ``radius_margin``: exactly the
+    support of a kernel evaluated at the pair mean h_ab.  So a dense region's particles list
+    only their own few neighbours, not all those within the sparse region's radius.  The
+    list stays valid while every point's displacement plus half its radius growth stays
+    under ``skin / 2``; ``update`` rebuilds it inside the jitted step when that fails.
+
+    Parameters
+    ----------
+    lo, hi : a box holding every point; points outside are clipped into the edge cells
+        (still found, only less efficiently).
+    r_cutoff : the largest interaction radius the search supports (sets the cell size).
+    skin : extra search radius.
+    radius_margin : radii are inflated by this factor at a build (extra reach, like skin).
+    cells_per_reach : cells per search reach along each axis.
+    block : query rows evaluated together (bounds the candidate buffer's memory).
+    """
+
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    r_cutoff: float
+    skin: float = 0.0
+    radius_margin: float = 0.0
+    capacity_multiplier: float = 1.25
+    cells_per_reach: int = 2
+    block: int = 2048
+
+    def __post_init__(self):
+        if len(self.lo) not in (2, 3) or len(self.hi) != len(self.lo):
+            raise ValueError(f"GridNeighbours needs a 2D or 3D box, got lo={self.lo} hi={self.hi}")
+        if not self.r_cutoff > 0 or not self.skin >= 0:
+            raise ValueError(f"need r_cutoff > 0 and skin >= 0, got {self.r_cutoff}, {self.skin}")
+        if np.any(np.asarray(self.hi) <= np.asarray(self.lo)):
+            raise ValueError(f"box hi={self.hi} must exceed lo={self.lo} on every axis")
+
+    @property
+    def reach(self) -> float:
+        return self.r_cutoff + self.skin
+
+    def _grid(self):
+        cell = self.reach / self.cells_per_reach
+        side = np.asarray(self.hi) - np.asarray(self.lo)
+        shape = tuple(int(k) for k in np.maximum(np.ceil(side / cell), 1))
+        return cell, shape
+
+    def _runs(self, x):
+        """Sorted order, and for each point the [start, stop) of its cell columns' runs."""
+        cell, shape = self._grid()
+        c = jnp.floor((x - jnp.asarray(self.lo, x.dtype)) / cell).astype(jnp.int32)
+        c = jnp.clip(c, 0, jnp.asarray(shape, jnp.int32) - 1)
+        lin = c[:, 0]
+        for d in range(1, len(shape)):
+            lin = lin * shape[d] + c[:, d]  # the last axis varies fastest
+        # points far outside the box (empty image slots) sort last and join no cell
+        lo = jnp.asarray(self.lo, x.dtype) - self.reach
+        hi = jnp.asarray(self.hi, x.dtype) + self.reach
+        absent = jnp.any((x < lo) | (x > hi), axis=-1)
+        lin = jnp.where(absent, int(np.prod(shape)), lin)
+        order = jnp.argsort(lin)
+        slin = lin[order]
+        k = self.cells_per_reach
+        dim = len(shape)
+        offs = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * (dim - 1), indexing="ij"), -1)
+        offs = jnp.asarray(offs.reshape(-1, dim - 1), jnp.int32)  # [C, d-1]
+        lead = c[:, None, :-1] + offs[None]  # [M, C, d-1] neighbour columns
+        ok = jnp.all((lead >= 0) & (lead < jnp.asarray(shape[:-1], jnp.int32)), axis=-1)
+        col = lead[..., 0]
+        for d in range(1, dim - 1):
+            col = col * shape[d] + lead[..., d]
+        zl = jnp.clip(c[:, None, -1] - k, 0, shape[-1] - 1)
+        zh = jnp.clip(c[:, None, -1] + k, 0, shape[-1] - 1)
+        start = jnp.searchsorted(slin, col * shape[-1] + zl, side="left")
+        stop = jnp.searchsorted(slin, col * shape[-1] + zh, side="right")
+        stop = jnp.where(ok, stop, start)
+        return order, start, stop
+
+    def _radius(self, x, radius):
+        r = jnp.full(x.shape[0], self.r_cutoff, x.dtype) if radius is None else radius
+        return jnp.broadcast_to(jnp.asarray(r, x.dtype), x.shape[:1]) * (1 + self.radius_margin)
+
+    def _build(self, x, rad, rows: int, capacity: int, run_cap: int, rebuilds) -> GridList:
+        m = x.shape[0]
+        order, start, stop = self._runs(x)
+        xs, rs = x[order], rad[order]  # sorted copies: each run is a contiguous slice
+        nb_ = self.block
+        pad = (-rows) % nb_
+        ids = jnp.concatenate([jnp.arange(rows), jnp.full(pad, rows)]).reshape(-1, nb_)
+        slot = jnp.arange(run_cap)
+
+        def one_block(a):
+            a_safe = jnp.minimum(a, m - 1)
+            pos = start[a_safe][..., None] + slot  # [B, C, run_cap] positions in sorted order
+            valid = (pos < stop[a_safe][..., None]).reshape(a.shape[0], -1)
+            pos = jnp.clip(pos, 0, m - 1).reshape(a.shape[0], -1)
+            d = xs[pos] - x[a_safe][:, None, :]
+            reach = 0.5 * (rs[pos] + rad[a_safe][:, None]) + self.skin
+            cand = order[pos]
+            valid = valid & (jnp.sum(d * d, axis=-1) < reach * reach) & (cand != a[:, None])
+            valid = valid & (a < rows)[:, None]
+            rank = jnp.cumsum(valid, axis=1) - 1
+            count = rank[:, -1] + 1
+            tgt = jnp.where(valid & (rank < capacity), rank, capacity)  # capacity = dropped
+            out = jnp.full((a.shape[0], capacity + 1), m, dtype=jnp.int32)
+            out = out.at[jnp.arange(a.shape[0])[:, None], tgt].set(cand.astype(jnp.int32))
+            return out[:, :capacity], jnp.max(count)
+
+        idx, counts = jax.lax.map(one_block, ids)
+        max_count = jnp.max(counts)
+        max_run = jnp.max(stop - start)
+        return GridList(
+            idx=idx.reshape(-1, capacity)[:rows],
+            ref=x,
+            ref_radius=rad,
+            did_buffer_overflow=(max_count > capacity) | (max_run > run_cap),
+            max_count=max_count,
+            max_run=max_run,
+            rebuilds=jnp.asarray(rebuilds, jnp.int32),
+            run_cap=run_cap,
+        )
+
+    def _too_far(self, radius) -> Array:
+        return jnp.max(jnp.asarray(radius)) > self.r_cutoff
+
+    def allocate(self, x: Array, radius=None, extra_capacity: int = 0, rows=None) -> GridList:
+        """Size the buffers for the current points (host call) and build the list.
+
+        ``radius``: per-point interaction radii (or one for all; default ``r_cutoff``);
+        ``rows``: the number of leading points that get a neighbour row (default all).
+        """
+        x = jnp.asarray(x)
+        rows = x.shape[0] if rows is None else int(rows)
+        if radius is not None and bool(self._too_far(radius)):
+            raise ValueError(
+                f"interaction radius {float(jnp.max(jnp.asarray(radius))):g} exceeds the "
+                f"search's r_cutoff {self.r_cutoff:g}"
+            )
+        rad = self._radius(x, radius)
+        _, start, stop = self._runs(x)
+        run_cap = int(np.ceil(int(jnp.max(stop - start)) * self.capacity_multiplier)) + 1
+        probe = self._build(x, rad, rows, 1, run_cap, 0)
+        cap = int(np.ceil(int(probe.max_count) * self.capacity_multiplier)) + extra_capacity
+        return self._build(x, rad, rows, max(cap, 1), run_cap, 0)
+
+    def stale(self, x: Array, nbrs: GridList, radius=None) -> Array:
+        """True when a point moved more than half the skin, or a radius outgrew the list's."""
+        # a pair not listed was at least (R_a + R_b)/2 + skin apart at the build; it may
+        # interact once its separation has shrunk, plus its radii grown, by the skin:
+        # so rebuild when some point's displacement plus half its radius growth passes
+        # half the skin (radius growth spends the skin exactly like motion)
+        use = jnp.sqrt(jnp.sum((x - nbrs.ref) ** 2, axis=-1))
+        if radius is not None:
+            grown = jnp.asarray(radius) * (1 + self.radius_margin) - nbrs.ref_radius
+            use = use + 0.5 * jnp.maximum(grown, 0.0)
+        return jnp.max(use) > 0.5 * self.skin
+
+    def rebuild(self, x: Array, nbrs: GridList, radius=None) -> GridList:
+        """Build at the same capacities (pure); the overflow flag is sticky."""
+        rad = self._radius(x, radius)
+        shape = nbrs.idx.shape
+        new = self._build(x, rad, shape[0], shape[1], nbrs.run_cap, nbrs.rebuilds + 1)
+        return dataclasses.replace(
+            new,
+            did_buffer_overflow=new.did_buffer_overflow | nbrs.did_buffer_overflow,
+            max_count=jnp.maximum(new.max_count, nbrs.max_count),
+            max_run=jnp.maximum(new.max_run, nbrs.max_run),
+        )
+
+    def update(self, x: Array, nbrs: GridList, radius=None) -> GridList:
+        """Rebuild if stale (pure, ``lax.cond``).
+
+        A radius beyond ``r_cutoff`` marks the list overflowed: never silently truncated.
+        """
+        new = jax.lax.cond(
+            self.stale(x, nbrs, radius),
+            lambda: self.rebuild(x, nbrs, radius),
+            lambda: nbrs,
+        )
+        if radius is not None:
+            flag = new.did_buffer_overflow | self._too_far(radius)
+            new = dataclasses.replace(new, did_buffer_overflow=flag)
+        return new
+
+    def grow(self, x: Array, nbrs: GridList, radius=None) -> GridList:
+        """Reallocate after an overflow, with room for the largest counts seen."""
+        x = jnp.asarray(x)
+        if radius is not None and bool(self._too_far(radius)):
+            raise ValueError(
+                f"an interaction radius grew to {float(jnp.max(jnp.asarray(radius))):g}, beyond "
+                f"the neighbour search's r_cutoff {self.r_cutoff:g}: rebuild the scene with a "
+                "larger r_cutoff"
+            )
+        k = nbrs.idx.shape[1]
+        cap = int(np.ceil(max(int(nbrs.max_count), k + 1) * self.capacity_multiplier))
+        run = int(np.ceil(max(int(nbrs.max_run), nbrs.run_cap) * self.capacity_multiplier)) + 1
+        return self._build(x, self._radius(x, radius), nbrs.idx.shape[0], cap, run, 0)
+
+
 @dataclass(frozen=True)
 class CellNeighbours:
     """jax-md cell-list neighbour list in 2D or 3D, over a free (non-periodic) box.
@@ -138,10 +378,10 @@ class CellNeighbours:
 
 
 def make(dim: int, *, lo=None, hi=None, r_cutoff=None, skin: float = 0.0):
-    """The neighbour search for a dimension: sorting in 1D, jax-md cell lists in 2D/3D."""
+    """The neighbour search for a dimension: sorting in 1D, the sorted cell grid in 2D/3D."""
     if dim == 1:
         return SortedNeighbours()
-    return CellNeighbours(lo=tuple(lo), hi=tuple(hi), r_cutoff=float(r_cutoff), skin=skin)
+    return GridNeighbours(lo=tuple(lo), hi=tuple(hi), r_cutoff=float(r_cutoff), skin=skin)
 
 
 def brute_force(x, cutoff: float) -> set[tuple[int, int]]:

@@ -1,9 +1,12 @@
 """The SPH equations as small pure functions over a dense neighbour axis.
 
-Pairwise quantities live in [N, K] arrays (K neighbour slots per particle, ``mask`` marks the
-filled ones) and are summed over the K axis.  ``geometry`` evaluates r_ab, W_ab and grad_a W_ab
-once per pair per step; every term below reuses them.  Sign convention: x_ab = x_a - x_b,
-v_ab = v_a - v_b, and grad_a W_ab = dW/dr(r_ab, h_ab) x_ab / r_ab.
+Pairwise quantities live in [R, K] arrays (K neighbour slots for each of the R row
+particles, ``mask`` marks the filled ones) and are summed over the K axis.  Per-particle
+arguments are column arrays of length M >= R: the rows come first, then points that are only
+neighbours (ghost images); ``rows`` takes a column array's row part.  ``geometry``
+evaluates r_ab, W_ab and grad_a W_ab once per pair per step; every term below reuses them.
+Sign convention: x_ab = x_a - x_b, v_ab = v_a - v_b, and
+grad_a W_ab = dW/dr(r_ab, h_ab) x_ab / r_ab.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from .state import Params
 
 __all__ = [
     "Pairs",
+    "rows",
     "gather",
     "geometry",
     "summation_density",
@@ -34,13 +38,19 @@ __all__ = [
 class Pairs(NamedTuple):
     """Per-pair geometry, evaluated once per step."""
 
-    j: Array  # [N, K] neighbour index (N marks an empty slot)
-    mask: Array  # [N, K] bool
+    j: Array  # [R, K] neighbour column (M marks an empty slot)
+    mask: Array  # [R, K] bool: the pair takes part in the SPH sums
+    listed: Array  # [R, K] bool: the slot holds a neighbour (in the sums or not)
     dx: Array  # [N, K, d]   x_a - x_b
     r: Array  # [N, K]      |x_ab| (1 on empty slots)
     h: Array  # [N, K]      h_ab = (h_a + h_b) / 2
     w: Array  # [N, K]      W(r_ab, h_ab), 0 on empty slots
     dw: Array  # [N, K, d]  grad_a W_ab, 0 on empty slots
+
+
+def rows(a: Array, pairs: Pairs) -> Array:
+    """The row particles' part of a column array."""
+    return a[: pairs.j.shape[0]]
 
 
 def gather(a: Array, j: Array) -> Array:
@@ -54,37 +64,44 @@ def _sum(q: Array, mask: Array) -> Array:
     return jnp.sum(jnp.where(m, q, 0), axis=1)
 
 
-def geometry(x: Array, h: Array, idx: Array, kernel: Kernel, dim: int) -> Pairs:
-    """r_ab, W_ab and grad_a W_ab for every listed pair (h_ab is the pair mean)."""
-    n = x.shape[0]
-    mask = idx < n
-    dx = x[:, None, :] - gather(x, idx)
+def geometry(
+    x: Array, h: Array, idx: Array, kernel: Kernel, dim: int, include: Array | None = None
+) -> Pairs:
+    """r_ab, W_ab and grad_a W_ab for every listed pair (h_ab is the pair mean).
+
+    ``include`` (per column, optional) marks the points that take part in the SPH sums.
+    """
+    n, nr = x.shape[0], idx.shape[0]
+    listed = idx < n
+    mask = listed if include is None else listed & gather(include, idx)
+    dx = x[:nr, None, :] - gather(x, idx)
     r2 = jnp.sum(dx * dx, axis=-1)
-    r = jnp.sqrt(jnp.where(mask, r2, 1.0))  # safe sqrt: no NaN gradient on empty slots
-    hab = 0.5 * (h[:, None] + gather(h, idx))
+    r = jnp.sqrt(jnp.where(listed, r2, 1.0))  # safe sqrt: no NaN gradient on empty slots
+    hab = 0.5 * (h[:nr, None] + gather(h, idx))
     hab = jnp.where(mask, hab, 1.0)
     w = jnp.where(mask, kernel.w(r, hab, dim), 0.0)
     dwdr = jnp.where(mask, kernel.dw_dr(r, hab, dim), 0.0)
     dw = (dwdr / r)[..., None] * dx
-    return Pairs(j=idx, mask=mask, dx=dx, r=r, h=hab, w=w, dw=dw)
+    return Pairs(j=idx, mask=mask, listed=listed, dx=dx, r=r, h=hab, w=w, dw=dw)
 
 
 def summation_density(pairs: Pairs, m: Array, h: Array, kernel: Kernel, dim: int) -> Array:
     """rho_a = sum_b m_b W_ab, the self term included.  # eq. (6) summation density"""
-    self_w = kernel.w(jnp.zeros_like(h), h, dim)
-    return m * self_w + _sum(gather(m, pairs.j) * pairs.w, pairs.mask)
+    hr = rows(h, pairs)
+    self_w = kernel.w(jnp.zeros_like(hr), hr, dim)
+    return rows(m, pairs) * self_w + _sum(gather(m, pairs.j) * pairs.w, pairs.mask)
 
 
 def continuity_rate(pairs: Pairs, m: Array, v: Array) -> Array:
     """drho_a/dt = sum_b m_b v_ab . grad_a W_ab.  # eq. (7) continuity density"""
-    vab = v[:, None, :] - gather(v, pairs.j)
+    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
     return _sum(gather(m, pairs.j) * jnp.sum(vab * pairs.dw, axis=-1), pairs.mask)
 
 
 def pressure_term(pairs: Pairs, p: Array, rho: Array) -> Array:
     """P_a / rho_a^2 + P_b / rho_b^2 for every pair (the bracket of eqs. 5 and 8)."""
     q = p / rho**2
-    return q[:, None] + gather(q, pairs.j)
+    return rows(q, pairs)[:, None] + gather(q, pairs.j)
 
 
 def viscosity(pairs: Pairs, v: Array, rho: Array, c: Array, params: Params) -> tuple[Array, Array]:
@@ -94,11 +111,11 @@ def viscosity(pairs: Pairs, v: Array, rho: Array, c: Array, params: Params) -> t
     Pi_ab = (-alpha c_ab phi_ab + beta phi_ab^2) / rho_ab  if v_ab.x_ab < 0, else 0   # eq. (9)
     with c_ab, rho_ab the pair means.
     """
-    vab = v[:, None, :] - gather(v, pairs.j)
+    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
     vx = jnp.sum(vab * pairs.dx, axis=-1)
     phi = pairs.h * vx / (pairs.r**2 + (params.eps * pairs.h) ** 2)  # eq. (10)
-    cab = 0.5 * (c[:, None] + gather(c, pairs.j))
-    rab = 0.5 * (rho[:, None] + gather(rho, pairs.j))
+    cab = 0.5 * (rows(c, pairs)[:, None] + gather(c, pairs.j))
+    rab = 0.5 * (rows(rho, pairs)[:, None] + gather(rho, pairs.j))
     rab = jnp.where(pairs.mask, rab, 1.0)
     pi = (-params.alpha * cab * phi + params.beta * phi**2) / rab  # eq. (9)
     approaching = (vx < 0) & pairs.mask
@@ -116,7 +133,7 @@ def energy_rate(pairs: Pairs, m: Array, t_ab: Array, v: Array) -> Array:
     With Pi_ab in the bracket this is the viscous heating that matches eq. (11), so the total
     energy sum_a m_a (v_a^2 / 2 + e_a) is conserved by the semi-discrete equations.
     """
-    vab = v[:, None, :] - gather(v, pairs.j)
+    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
     return 0.5 * _sum(gather(m, pairs.j) * t_ab * jnp.sum(vab * pairs.dw, axis=-1), pairs.mask)
 
 
@@ -128,11 +145,11 @@ def conductivity_rate(
     de_a/dt += sum_b m_b alpha_u v_sig (e_a - e_b) / rho_ab  (x_ab/r_ab . grad_a W_ab),
     v_sig = sqrt(|P_a - P_b| / rho_ab).
     """
-    rab = jnp.where(pairs.mask, 0.5 * (rho[:, None] + gather(rho, pairs.j)), 1.0)
-    dp = jnp.abs(p[:, None] - gather(p, pairs.j))
+    rab = jnp.where(pairs.mask, 0.5 * (rows(rho, pairs)[:, None] + gather(rho, pairs.j)), 1.0)
+    dp = jnp.abs(rows(p, pairs)[:, None] - gather(p, pairs.j))
     vsig = jnp.sqrt(dp / rab + 1e-30)
     f = jnp.sum(pairs.dx * pairs.dw, axis=-1) / pairs.r  # r_hat . grad_a W_ab  (<= 0)
-    de = e[:, None] - gather(e, pairs.j)
+    de = rows(e, pairs)[:, None] - gather(e, pairs.j)
     return _sum(gather(m, pairs.j) * params.alpha_u * vsig * de / rab * f, pairs.mask)
 
 

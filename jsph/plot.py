@@ -136,3 +136,42 @@ def shock_tube_animation(out, cfg, frames: list[dict], name: str = "shock_tube")
     anim.save(path, writer=PillowWriter(fps=8))
     plt.close(fig)
     return path
+
+
+def pipe_figure(out, cfg, fr: dict, summary: dict, name: str = "pipe_shock_tube") -> Path:
+    """rho, v_z, p, e against z (like the seed paper's figures 4-5): all fluid particles on
+    the top row, the core r < R/2 on the bottom row, the exact 1D solution as lines."""
+    from .scenes import pipe_shock_tube as pst
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ref_cfg = st.ShockTube(left=cfg.left, right=cfg.right, gamma=cfg.gamma, window=cfg.window)
+    z = fr["x"][:, 2]
+    mob = fr["mobile"] & (fr["kind"] == 0)
+    core = mob & pst.core_mask(cfg, fr["x"])
+    zs = np.linspace(-cfg.length, cfg.length, 2000)
+    ref = st.exact_fields(ref_cfg, zs, fr["t"])
+    got = {"rho": fr["rho"], "v": fr["v"][:, 2], "p": fr["p"], "e": fr["e"]}
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7), constrained_layout=True, sharex=True)
+    for row, (sel, what, key) in enumerate(
+        ((mob, "all fluid", "l1_all"), (core, "core r < R/2", "l1_core"))
+    ):
+        for ax, k in zip(axes[row], ("rho", "v", "p", "e"), strict=True):
+            ax.axvspan(*cfg.window, color="0.93", zorder=0)
+            ax.plot(
+                z[sel], got[k][sel], ".", ms=1, alpha=0.4, rasterized=True, label=f"SPH, {what}"
+            )
+            ax.plot(zs, np.asarray(ref[k]), "k-", lw=1.0, label="exact 1D")
+            ax.set_title(f"{what}: L1({k}) = {summary[key][k]:.4f}", fontsize=9)
+            ax.set_ylabel(_LABELS[k].replace("velocity v", "velocity v_z"))
+            if row == 1:
+                ax.set_xlabel("z (dimensionless)")
+        axes[row, 0].legend(fontsize=8, markerscale=6)
+    fig.suptitle(
+        f"3D pipe shock tube, boundary '{cfg.boundary}', {int(mob.sum())} fluid particles, "
+        f"R = {cfg.radius}, t = {fr['t']:.3g}, leaked {summary['leaked']}"
+    )
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from . import kernels
+from .boundaries import Walls
 from .eos import IdealGas
 
 __all__ = ["Scene", "DENSITY_FORMS", "H_MODES"]
@@ -31,6 +32,7 @@ class Scene:
     conductivity : Price (2008) artificial conductivity on the internal energy.
     dt : a fixed time step, or None for the CFL rule.
     cfl : Courant number of the CFL rule.
+    walls : wall surfaces and treatments (``jsph.boundaries.Walls``), or None.
     """
 
     dim: int = 1
@@ -44,6 +46,7 @@ class Scene:
     conductivity: bool = False
     dt: float | None = None
     cfl: float = 0.3
+    walls: Walls | None = None
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):

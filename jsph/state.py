@@ -30,6 +30,7 @@ class Particles(NamedTuple):
     de: Array
     drho: Array
     t: Array  # scalar time
+    kind: Array  # [N] int: 0 fluid, 1 wall particle (see ``jsph.boundaries``)
 
     @property
     def n(self) -> int:
@@ -47,7 +48,7 @@ class Particles(NamedTuple):
         n = self.x.shape[0]
         if n == 0:
             raise ValueError("no particles")
-        for name in ("v", "rho", "e", "m", "h", "mobile"):
+        for name in ("v", "rho", "e", "m", "h", "mobile", "kind"):
             a = getattr(self, name)
             if a.shape[0] != n:
                 raise ValueError(f"{name} has {a.shape[0]} entries but x has {n} particles")
@@ -66,6 +67,20 @@ class Particles(NamedTuple):
         if (e < 0).any():
             i = int(np.argmax(e < 0))
             raise ValueError(f"e must be non-negative, got e={e[i]} at particle {i}")
+        kind = np.asarray(self.kind)
+        if not np.isin(kind, (0, 1)).all():
+            i = int(np.argmax(~np.isin(kind, (0, 1))))
+            raise ValueError(
+                f"kind must be 0 (fluid) or 1 (wall), got kind={kind[i]} at particle {i}"
+            )
+        if (np.diff(kind) < 0).any():
+            i = int(np.argmax(np.diff(kind) < 0)) + 1
+            raise ValueError(f"wall particles must come after all fluid ones: fluid at {i}")
+        if kind.size and kind.min() == 1:
+            raise ValueError("no fluid particles: every particle is a wall particle")
+        if (np.asarray(self.mobile) & (kind == 1)).any():
+            i = int(np.argmax(np.asarray(self.mobile) & (kind == 1)))
+            raise ValueError(f"wall particle {i} is marked mobile; walls are fixed")
         if self.dim == 1:
             xs = np.sort(np.asarray(self.x[:, 0]))
             gap = np.diff(xs)
@@ -74,7 +89,7 @@ class Particles(NamedTuple):
                 raise ValueError(f"overlapping particles: two particles at x={xs[i]}")
 
     @classmethod
-    def create(cls, *, x, v, rho, e, m, h, mobile=None, t=0.0) -> Particles:
+    def create(cls, *, x, v, rho, e, m, h, mobile=None, kind=None, t=0.0) -> Particles:
         """Particles with zero rates; ``x`` of shape [N] is taken as 1D."""
         x = jnp.asarray(x)
         if x.ndim == 1:
@@ -82,6 +97,7 @@ class Particles(NamedTuple):
         v = jnp.asarray(v, dtype=x.dtype).reshape(x.shape)
         z = jnp.zeros(x.shape[0], dtype=x.dtype)
         mobile = jnp.ones(x.shape[0], bool) if mobile is None else jnp.asarray(mobile, bool)
+        kind = jnp.zeros(x.shape[0], jnp.int32) if kind is None else jnp.asarray(kind, jnp.int32)
         return cls(
             x=x,
             v=v,
@@ -94,6 +110,7 @@ class Particles(NamedTuple):
             de=z,
             drho=z,
             t=jnp.asarray(t, x.dtype),
+            kind=kind,
         )
 
 
@@ -103,9 +120,13 @@ class Params(NamedTuple):
     alpha, beta : Monaghan artificial viscosity coefficients, eq. (9).
     eps : the factor in varphi = eps * h_ab of eq. (10) (0.1 in the paper).
     alpha_u : artificial conductivity coefficient (used only when the scene turns it on).
+    wall_d, wall_r0 : strength D and range r0 of the wall force, eq. (12) (used only by
+        scenes with Lennard-Jones walls).
     """
 
     alpha: Array | float = 1.0
     beta: Array | float = 1.0
     eps: Array | float = 0.1
     alpha_u: Array | float = 1.0
+    wall_d: Array | float = 1.0
+    wall_r0: Array | float = 0.0

@@ -109,3 +109,12 @@ def test_cli_calibrate_json(tmp_path):
     assert s["loss_final"] < s["loss_initial"]
     assert (tmp_path / "calibration_loss.png").exists()
     assert (tmp_path / "calibration_profiles.png").exists()
+
+
+def test_wall_strength_gradient_matches_finite_differences_and_fit_improves():
+    wr = cal.prepare_walls(n=10, t_end=0.05, wall_d=0.3)
+    chk = cal.wall_grad_check(wr, 0.3, eps=1e-6)
+    assert np.isfinite(chk["grad"]) and chk["grad"] != 0.0
+    assert chk["rel_err"] <= 1e-4
+    fit = cal.fit_wall_strength(wr, 0.3, iterations=3, lr=0.3)
+    assert fit["best"]["loss"] < fit["before"]["loss"]

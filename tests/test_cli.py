@@ -117,3 +117,28 @@ def test_progress_bar_on_a_terminal_only():
     assert "shock-tube [" in text and "100.0%" in text
     piped = run_cli("shock-tube", "--book")
     assert "shock-tube [" not in piped.stderr + piped.stdout
+
+
+def test_pipe_shock_tube_json_and_outputs(tmp_path):
+    r = run_cli(
+        "pipe-shock-tube", "--scale", "0.08", "--t-end", "0.02", "--out", str(tmp_path),
+        "--json", "--quiet",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("n_particles", "n_boundary", "steps", "compile_s", "wall_s", "s_per_step",
+                "leaked", "l1_core", "l1_all", "l1_1d"):  # fmt: skip
+        assert key in s
+    assert s["boundary"] == "ghost" and s["leaked"] == 0 and s["n_boundary"] == 0
+    assert set(s["l1_core"]) == set(s["l1_all"]) == {"rho", "v", "p", "e"}
+    data = io.read_frames(tmp_path / "pipe_shock_tube.h5")
+    assert data["x"].shape[1:] == (s["n_particles"] + s["n_boundary"], 3)
+    assert data["t"][-1] == pytest.approx(0.02)
+    assert (tmp_path / "pipe_shock_tube.png").stat().st_size > 10_000
+    assert (tmp_path / "pipe_shock_tube.xdmf").exists()
+
+
+def test_pipe_shock_tube_rejects_bad_boundary():
+    r = run_cli("pipe-shock-tube", "--boundary", "teflon", "--quiet")
+    assert r.returncode == 2
+    assert "boundary must be one of" in r.stderr and "Traceback" not in r.stderr

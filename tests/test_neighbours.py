@@ -85,3 +85,83 @@ def test_cell_list_overflow_detected():
 def test_cell_list_refuses_small_box():
     with pytest.raises(ValueError, match="at least 3x the search radius"):
         nb.CellNeighbours(lo=(0.0, 0.0), hi=(1.0, 0.2), r_cutoff=0.1)
+
+
+def _grid(dim, r_cutoff, skin=0.0, **kw):
+    lo = (-1.0,) + (0.0,) * (dim - 1)
+    return nb.GridNeighbours(
+        lo=lo, hi=(1.0,) * dim, r_cutoff=r_cutoff, skin=skin, radius_margin=0.0, **kw
+    )
+
+
+def _pairs_within(x, radius, skin=0.0):
+    """Brute-force pairs with |x_ab| < (R_a + R_b)/2 + skin."""
+    x = np.asarray(x)
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    reach = 0.5 * (radius[:, None] + radius[None]) + skin
+    a, b = np.nonzero((d < reach) & ~np.eye(len(x), dtype=bool))
+    return set(zip(a.tolist(), b.tolist(), strict=True))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("cells_per_reach", [1, 2])
+def test_grid_matches_brute_force_with_per_point_radii(dim, cells_per_reach):
+    x = jump_nd(dim)
+    rng = np.random.default_rng(3)
+    radius = rng.uniform(0.05, 0.12, size=len(x))
+    search = _grid(dim, 0.12, skin=0.02, cells_per_reach=cells_per_reach, block=256)
+    nbrs = search.allocate(jnp.asarray(x), jnp.asarray(radius))
+    assert not bool(nbrs.did_buffer_overflow)
+    assert nb.pairs_of(nbrs.idx) == _pairs_within(x, radius, 0.02)
+
+
+def test_grid_rebuilds_only_past_half_the_skin():
+    x = jnp.asarray(jump_nd(3))
+    search = _grid(3, 0.1, skin=0.04)
+    nbrs = search.allocate(x)
+    step = np.random.default_rng(5).normal(size=x.shape)
+    step *= 0.019 / np.linalg.norm(step, axis=1, keepdims=True)  # each moved 0.019 < skin / 2
+    jiggled = np.asarray(x) + step
+    kept = search.update(jnp.asarray(jiggled), nbrs)
+    assert int(kept.rebuilds) == 0
+    moved = x + 0.021 / np.sqrt(3)
+    rebuilt = search.update(moved, nbrs)
+    assert int(rebuilt.rebuilds) == 1
+    assert nb.pairs_of(rebuilt.idx) == nb.brute_force(np.asarray(moved), 0.14)
+    # the list that was kept still holds every pair now within the cutoff
+    assert nb.brute_force(jiggled, 0.1) <= nb.pairs_of(kept.idx)
+
+
+def test_grid_rows_and_absent_points():
+    x = jump_nd(2)
+    far = np.full((50, 2), 1e6)  # empty image slots: far outside the box
+    pts = jnp.asarray(np.concatenate([x, far]))
+    search = _grid(2, 0.1)
+    nbrs = search.allocate(pts, rows=1000)
+    assert nbrs.idx.shape[0] == 1000
+    want = {(a, b) for a, b in nb.brute_force(x, 0.1) if a < 1000}
+    assert nb.pairs_of(nbrs.idx) == want
+    assert int(nbrs.max_run) < 200  # the far points did not pile into one cell
+
+
+def test_grid_overflow_detected_and_grown():
+    x = jump_nd(2)
+    search = _grid(2, 0.1)
+    nbrs = search.allocate(jnp.asarray(x))
+    squeezed = jnp.asarray(x * np.r_[0.3, 1.0])  # compress along x
+    over = search.update(squeezed, nbrs)
+    assert bool(over.did_buffer_overflow)
+    grown = search.grow(squeezed, over)
+    while bool(grown.did_buffer_overflow):
+        grown = search.grow(squeezed, grown)
+    assert nb.pairs_of(grown.idx) == nb.brute_force(np.asarray(squeezed), 0.1)
+
+
+def test_grid_flags_a_radius_beyond_its_cutoff():
+    x = jnp.asarray(jump_nd(2))
+    search = _grid(2, 0.1)
+    nbrs = search.allocate(x, 0.08)
+    assert not bool(search.update(x, nbrs, jnp.full(len(x), 0.09)).did_buffer_overflow)
+    assert bool(search.update(x, nbrs, jnp.full(len(x), 0.11)).did_buffer_overflow)
+    with pytest.raises(ValueError, match="exceeds the search's r_cutoff"):
+        search.allocate(x, 0.2)

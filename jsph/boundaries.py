@@ -1,0 +1,306 @@
+"""Walls: Lennard-Jones wall particles, ghost (mirror) particles, dynamic boundary particles.
+
+A scene with walls carries a static ``Walls``: the wall surfaces (axis-aligned planes and
+circular pipes) and which of the paper's three treatments are on; they combine freely.
+
+* ``lj``: wall particles (``kind == WALL``) exert the repulsive force of eq. (12) on fluid
+  particles within r0, and take no part in the SPH sums.
+* ``dynamic``: wall particles stay fixed but take part in the density, pressure, viscosity
+  and energy sums like fluid particles (their density and internal energy evolve).
+* ``ghost``: fluid particles within reach of a surface are mirrored across it with the same
+  field values and the normal velocity reversed; the images enter the sums as neighbours.
+  Sources are chosen when the neighbour list is rebuilt (with the skin, so an image stays
+  valid until the next rebuild) and the images follow their sources every step.  Planes
+  also make the corner and edge images (one reflection per axis, every combination).
+
+Particles are ordered fluid first, then wall particles; ghost images are appended after
+both as extra neighbour columns and never get rows of their own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+__all__ = [
+    "FLUID",
+    "WALL",
+    "Plane",
+    "Pipe",
+    "Walls",
+    "GhostList",
+    "lj_acceleration",
+    "outside",
+    "leaked",
+]
+
+FLUID, WALL = 0, 1
+
+
+@dataclass(frozen=True)
+class Plane:
+    """The plane x[axis] = position; the fluid lies on the side ``side`` (+1 above, -1 below)."""
+
+    axis: int
+    position: float
+    side: int = 1
+
+    def distance(self, x):
+        """Signed distance into the fluid (negative beyond the wall)."""
+        return self.side * (x[..., self.axis] - self.position)
+
+
+@dataclass(frozen=True)
+class Pipe:
+    """A circular pipe of ``radius`` along ``axis`` through ``center`` (the other two axes)."""
+
+    radius: float
+    axis: int = 2
+    center: tuple[float, float] = (0.0, 0.0)
+
+    def _radial(self, x):
+        ax = [d for d in range(x.shape[-1]) if d != self.axis]
+        return x[..., ax] - jnp.asarray(self.center, x.dtype), ax
+
+    def distance(self, x):
+        rel, _ = self._radial(x)
+        return self.radius - jnp.sqrt(jnp.sum(rel * rel, axis=-1))
+
+
+@dataclass(frozen=True)
+class Walls:
+    """Wall surfaces and the treatments that enforce them (static).
+
+    Parameters
+    ----------
+    surfaces : planes and pipes bounding the fluid.
+    lj, dynamic, ghost : the treatments (any combination; see the module docstring).
+    n1, n2 : exponents of eq. (12), n1 > n2 (12 and 4 as in Liu & Liu 2003).
+    ghost_capacity : image slots per image type (set by the scene from its layout).
+    ghost_reach : distance from a surface within which particles get images.
+    reflect : fluid particles that cross a surface in a step are put back by specular
+        reflection (position mirrored, normal velocity reversed) and counted; on by default
+        with ghost walls, whose mirror force vanishes as a particle reaches its own image.
+    """
+
+    surfaces: tuple = ()
+    lj: bool = False
+    dynamic: bool = False
+    ghost: bool = False
+    n1: int = 12
+    n2: int = 4
+    ghost_capacity: int = 0
+    ghost_reach: float = 0.0
+    reflect: bool | None = None
+
+    def __post_init__(self):
+        if self.reflect is None:
+            object.__setattr__(self, "reflect", self.ghost)
+        if not self.n1 > self.n2:
+            raise ValueError(f"eq. (12) needs n1 > n2, got n1={self.n1}, n2={self.n2}")
+        if self.ghost and not self.ghost_reach > 0:
+            raise ValueError("ghost walls need ghost_reach > 0")
+        axes = [s.axis for s in self.surfaces if isinstance(s, Plane)]
+        pipes = [s for s in self.surfaces if isinstance(s, Pipe)]
+        if self.ghost and pipes and axes:
+            raise ValueError("ghost images of a pipe combined with planes are not supported")
+
+    @property
+    def image_types(self) -> tuple[tuple[int, ...], ...]:
+        """Each image type: the indices of the surfaces it reflects across."""
+        planes = [i for i, s in enumerate(self.surfaces) if isinstance(s, Plane)]
+        pipes = [(i,) for i, s in enumerate(self.surfaces) if isinstance(s, Pipe)]
+        out = list(pipes)
+        for k in range(1, 4):
+            for combo in itertools.combinations(planes, k):
+                ax = [self.surfaces[i].axis for i in combo]
+                if len(set(ax)) == k:
+                    out.append(combo)
+        return tuple(out)
+
+    @property
+    def n_ghost(self) -> int:
+        return len(self.image_types) * self.ghost_capacity if self.ghost else 0
+
+    def sums_include_walls(self) -> bool:
+        return self.dynamic
+
+
+def _reflect(surface, x, v):
+    """Mirror positions and velocities across one surface."""
+    if isinstance(surface, Plane):
+        k = surface.axis
+        x = x.at[..., k].set(2 * surface.position - x[..., k])
+        v = v.at[..., k].set(-v[..., k])
+        return x, v
+    rel, ax = surface._radial(x)
+    r = jnp.sqrt(jnp.maximum(jnp.sum(rel * rel, axis=-1, keepdims=True), 1e-300))
+    n = rel / r
+    new = jnp.asarray(surface.center, x.dtype) + n * (2 * surface.radius - r)
+    vr = v[..., ax]
+    vr = vr - 2 * jnp.sum(vr * n, axis=-1, keepdims=True) * n
+    return x.at[..., ax].set(new), v.at[..., ax].set(vr)
+
+
+class GhostList(NamedTuple):
+    """A neighbour list over particles + images, with the images' sources."""
+
+    nbrs: object  # the search's list over the augmented points
+    src: Array  # [G] source particle of each image slot (N_particles = empty slot)
+    overflow: Array  # more sources than slots at some rebuild
+
+    @property
+    def did_buffer_overflow(self):
+        return self.nbrs.did_buffer_overflow | self.overflow
+
+    @property
+    def idx(self):
+        return self.nbrs.idx
+
+
+def select_sources(walls: Walls, x: Array, kind: Array, reach: float) -> tuple[Array, Array]:
+    """Image sources: fluid particles within ``reach`` of every surface of an image type."""
+    n = x.shape[0]
+    srcs, over = [], jnp.asarray(False)
+    for combo in walls.image_types:
+        near = kind == FLUID
+        for i in combo:
+            d = walls.surfaces[i].distance(x)
+            near = near & (d < reach) & (d > -reach)
+        (s,) = jnp.nonzero(near, size=walls.ghost_capacity, fill_value=n)
+        srcs.append(s)
+        over = over | (jnp.sum(near) > walls.ghost_capacity)
+    return jnp.concatenate(srcs), over
+
+
+def images(walls: Walls, x: Array, v: Array, src: Array) -> tuple[Array, Array]:
+    """Positions and velocities of the image slots (empty slots are placed far away)."""
+    n = x.shape[0]
+    xs = jnp.take(x, src, axis=0, mode="clip")
+    vs = jnp.take(v, src, axis=0, mode="clip")
+    cap = walls.ghost_capacity
+    out_x, out_v = [], []
+    for t, combo in enumerate(walls.image_types):
+        gx, gv = xs[t * cap : (t + 1) * cap], vs[t * cap : (t + 1) * cap]
+        for i in combo:
+            gx, gv = _reflect(walls.surfaces[i], gx, gv)
+        out_x.append(gx)
+        out_v.append(gv)
+    gx, gv = jnp.concatenate(out_x), jnp.concatenate(out_v)
+    empty = (src >= n)[:, None]
+    far = jnp.max(jnp.abs(x)) * 4 + 1e3  # beyond every search radius
+    return jnp.where(empty, far, gx), jnp.where(empty, 0.0, gv)
+
+
+def image_mass(walls: Walls, x: Array, m: Array, src: Array) -> Array:
+    """Masses of the image slots: the source's, times r'/r for a pipe's images.
+
+    Mirroring across a cylinder maps the annulus at radius r to one at r' = 2R - r, which
+    has r'/r times the area: scaling the image mass by that keeps the mirrored density equal
+    to the source's (a plane mirror needs no factor).
+    """
+    n = x.shape[0]
+    ms = jnp.take(m, src, axis=0, mode="clip")
+    xs = jnp.take(x, src, axis=0, mode="clip")
+    cap = walls.ghost_capacity
+    out = []
+    for t, combo in enumerate(walls.image_types):
+        f = jnp.ones(cap, m.dtype)
+        for i in combo:
+            surf = walls.surfaces[i]
+            if isinstance(surf, Pipe):
+                rel, _ = surf._radial(xs[t * cap : (t + 1) * cap])
+                r = jnp.sqrt(jnp.maximum(jnp.sum(rel * rel, axis=-1), 1e-300))
+                r = jnp.maximum(r, 0.5 * surf.radius)  # bounded factor for sources far inside
+                f = f * (2 * surf.radius - r) / r
+        out.append(ms[t * cap : (t + 1) * cap] * f)
+    return jnp.where(src < n, jnp.concatenate(out), 0.0)
+
+
+def extend(a: Array, src: Array) -> Array:
+    """A per-particle field followed by its values at the image sources."""
+    return jnp.concatenate([a, jnp.take(a, src, axis=0, mode="clip")])
+
+
+def ghost_update(walls: Walls, search, x, v, kind, gl: GhostList, radius) -> tuple:
+    """Keep or rebuild the list over particles + images; returns it and the augmented x, v.
+
+    Rebuilding (when any point, image included, moved half a skin) reselects the sources.
+    """
+    reach = walls.ghost_reach
+
+    def augment(src):
+        gx, gv = images(walls, x, v, src)
+        return jnp.concatenate([x, gx]), jnp.concatenate([v, gv])
+
+    xa, _ = augment(gl.src)
+    ra = extend(radius, gl.src)
+
+    def rebuild():
+        src, over = select_sources(walls, x, kind, reach)
+        xb, _ = augment(src)
+        new = search.rebuild(xb, gl.nbrs, extend(radius, src))
+        return GhostList(new, src, gl.overflow | over)
+
+    gl = jax.lax.cond(search.stale(xa, gl.nbrs, ra), rebuild, lambda: gl)
+    xa, va = augment(gl.src)
+    ra = extend(radius, gl.src)
+    flag = gl.nbrs.did_buffer_overflow | search._too_far(ra)
+    return gl._replace(nbrs=dataclasses.replace(gl.nbrs, did_buffer_overflow=flag)), xa, va
+
+
+def ghost_allocate(walls: Walls, search, x, v, kind, radius, rows: int, extra: int = 0):
+    """Choose the image sources and allocate the list over particles + images (host)."""
+    src, over = select_sources(walls, x, kind, walls.ghost_reach)
+    if bool(over):
+        raise ValueError(
+            f"more particles near the walls than ghost_capacity={walls.ghost_capacity} "
+            "image slots per image type"
+        )
+    gx, _ = images(walls, x, v, src)
+    xa = jnp.concatenate([x, gx])
+    nbrs = search.allocate(xa, extend(radius, src), extra_capacity=extra, rows=rows)
+    return GhostList(nbrs, src, jnp.asarray(False))
+
+
+def lj_acceleration(pairs_dx, pairs_r, wall_pair, d_strength, r0, n1: int, n2: int) -> Array:
+    """Repulsion of wall particles on the row particles, summed over their wall neighbours.
+
+    f_ab = D [(r0/r)^n1 - (r0/r)^n2] x_ab / r^2  for r < r0, else 0.  # eq. (12)
+    """
+    q = r0 / pairs_r
+    mag = jnp.where(wall_pair & (pairs_r < r0), d_strength * (q**n1 - q**n2) / pairs_r**2, 0.0)
+    return jnp.sum(mag[..., None] * pairs_dx, axis=1)
+
+
+def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array, Array, Array]:
+    """Specular reflection of the fluid particles beyond a surface; also returns how many."""
+    count = jnp.asarray(0, jnp.int32)
+    for s in walls.surfaces:
+        beyond = fluid & (s.distance(x) < 0)
+        rx, rv = _reflect(s, x, v)
+        x = jnp.where(beyond[:, None], rx, x)
+        v = jnp.where(beyond[:, None], rv, v)
+        count = count + jnp.sum(beyond).astype(jnp.int32)
+    return x, v, count
+
+
+def outside(walls: Walls, x) -> np.ndarray:
+    """Boolean per particle: beyond some wall surface (host, numpy)."""
+    x = jnp.asarray(x)
+    out = jnp.zeros(x.shape[0], bool)
+    for s in walls.surfaces:
+        out = out | (s.distance(x) < 0)
+    return np.asarray(out)
+
+
+def leaked(walls: Walls, x, kind) -> int:
+    """The number of fluid particles that are beyond a wall surface."""
+    return int(np.sum(outside(walls, x) & (np.asarray(kind) == FLUID)))

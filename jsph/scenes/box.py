@@ -1,0 +1,102 @@
+"""A uniform ideal gas at rest in a closed box (2D or 3D): the walls' rest test.
+
+The fluid fills [0, 1]^dim on a square (cubic) lattice of spacing s = 1 / n, half a spacing
+inside the wall planes; wall particles (``lj``, ``dynamic``) continue the lattice outwards
+as deep as the kernel support.  A wall treatment that works keeps the gas at rest.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import kernels
+from .. import neighbours as nb
+from ..boundaries import FLUID, WALL, Plane, Walls
+from ..eos import IdealGas
+from ..scene import Scene
+from ..state import Params, Particles
+
+__all__ = ["build"]
+
+
+def build(
+    *,
+    dim: int = 2,
+    n: int = 20,
+    boundary: str = "ghost",
+    rho: float = 1.0,
+    p: float = 1.0,
+    eta: float = 1.2,
+    wall_d: float = 1.0,
+    skin: float = 0.5,
+    dtype=jnp.float64,
+):
+    """Scene, Particles, Params and search of the gas box (``boundary`` as in the pipe)."""
+    if dim not in (2, 3):
+        raise ValueError(f"the box is 2D or 3D, got dim={dim}")
+    if n < 4:
+        raise ValueError(f"need at least 4 particles across, got n={n}")
+    tr = set(boundary.split("+"))
+    if not tr <= {"ghost", "dynamic", "lj"}:
+        raise ValueError(f"boundary must combine ghost, dynamic, lj; got {boundary!r}")
+    kern = kernels.CubicSpline()
+    s = 1.0 / n
+    h = eta * s
+    supp = kern.support * h
+    ticks = (np.arange(n) + 0.5) * s
+    fluid = np.array(list(itertools.product(ticks, repeat=dim)))
+    pts, kinds = [fluid], [np.full(len(fluid), FLUID)]
+    if tr & {"lj", "dynamic"}:
+        layers = int(np.ceil(supp / s)) if "dynamic" in tr else 2
+        ext = (np.arange(-layers, n + layers) + 0.5) * s
+        allp = np.array(list(itertools.product(ext, repeat=dim)))
+        wall = allp[np.any((allp < 0) | (allp > 1), axis=1)]
+        pts.append(wall)
+        kinds.append(np.full(len(wall), WALL))
+    x = np.concatenate(pts)
+    kind = np.concatenate(kinds)
+    m = rho * s**dim
+    particles = Particles.create(
+        x=jnp.asarray(x, dtype),
+        v=jnp.zeros(x.shape, dtype),
+        rho=rho,
+        e=p / (0.4 * rho),
+        m=m,
+        h=h,
+        mobile=kind == FLUID,
+        kind=kind,
+    )
+    skin_len = skin * h
+    surfaces = tuple(
+        Plane(axis=a, position=pos, side=sd)
+        for a in range(dim)
+        for pos, sd in ((0.0, 1), (1.0, -1))
+    )
+    r_cut = supp * 2.0  # room for h to grow where walls leave the density deficient
+    reach = r_cut + skin_len
+    walls = Walls(
+        surfaces=surfaces,
+        lj="lj" in tr,
+        dynamic="dynamic" in tr,
+        ghost="ghost" in tr,
+        ghost_capacity=int(len(fluid) * 0.8) + 16 if "ghost" in tr else 0,
+        ghost_reach=reach if "ghost" in tr else 0.0,
+    )
+    scene = Scene(
+        dim=dim,
+        kernel=kern,
+        eos=IdealGas(gamma=1.4),
+        density="summation",
+        h_mode="adaptive",
+        eta=eta,
+        dt=None,
+        cfl=0.3,
+        walls=walls,
+    )
+    pad = 2 * reach + 2 * supp
+    search = nb.GridNeighbours(lo=(-pad,) * dim, hi=(1 + pad,) * dim, r_cutoff=r_cut, skin=skin_len)
+    params = Params(wall_d=jnp.asarray(wall_d, dtype), wall_r0=jnp.asarray(s, dtype))
+    return scene, particles, params, search

@@ -1,0 +1,399 @@
+"""The seed paper's 3D shock tube: the Liu & Liu Riemann problem along a pipe with walls.
+
+Layout (z is the pipe axis, the diaphragm at z = 0, the pipe z in [-0.6, 0.6]):
+
+* fluid particles on face-centred-cubic lattices, all of one mass; the left lattice has 4x
+  the number density of the right one (the 4:1 density ratio of the 1D problem), so the
+  spacing ratio is 4^(1/3) in 3D.  (A literal 4:1 spacing ratio with equal masses would be
+  a 64:1 density ratio.)  In each lattice plane the points nearest the axis are fluid, as
+  many as fill the disc pi R^2 at one per s^3 (s = (m / rho)^(1/3), the local spacing), so
+  the fluid's volume ends at the wall surface r = R and its mean density is the given one;
+* beyond each end, a layer of fixed fluid particles in the initial state (as the 1D
+  ``ends="fixed"``), as deep as the kernel support, so the ends neither expand nor leak;
+* wall particles (for ``lj`` and ``dynamic``): the next lattice points outwards, as thick as the kernel support for ``dynamic`` and two layers for ``lj``
+  alone; ``ghost`` mirrors the fluid across r = R and needs no wall particles.
+
+``run`` integrates to t = 0.2 and measures L1 errors against the exact 1D solution on
+|z| <= 0.4, for all fluid particles and for the core r < R / 2, and the velocity plateau
+between contact and shock against the exact u*.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import exact, integrate, kernels
+from .. import neighbours as nb
+from ..boundaries import FLUID, WALL, Pipe, Walls
+from ..eos import IdealGas
+from ..scene import Scene
+from ..state import Params, Particles
+from . import shock_tube as st
+
+__all__ = ["PipeShockTube", "BOUNDARIES", "build", "run", "fcc", "reference_1d", "core_mask"]
+
+BOUNDARIES = ("ghost", "dynamic", "lj", "lj+ghost", "lj+dynamic")
+
+
+@dataclass(frozen=True)
+class PipeShockTube:
+    """The pipe shock tube and the scheme that solves it.
+
+    Parameters
+    ----------
+    boundary : wall treatment, one of ``BOUNDARIES`` (``+`` combines two).
+    n_fluid : the number of moving fluid particles aimed at (the lattice spacing follows);
+        ``scale`` multiplies it.
+    radius : pipe radius R (diameter 2R).
+    left, right, gamma, length, t_end, window : the problem (as ``ShockTube``).
+    kernel, eta, alpha, beta, eps, cfl : the scheme; h = eta (m / rho)^(1/3), adaptive.
+    wall_d, wall_r0 : eq. (12) strength D and range r0 (r0 in units of the left spacing).
+    skin : neighbour-list skin in units of the largest h.
+    """
+
+    boundary: str = "ghost"
+    n_fluid: int = 50_000
+    scale: float = 1.0
+    radius: float = 0.02
+    left: tuple[float, float, float] = (1.0, 0.0, 1.0)
+    right: tuple[float, float, float] = (0.25, 0.0, 0.1795)
+    gamma: float = 1.4
+    length: float = 0.6
+    t_end: float = 0.2
+    window: tuple[float, float] = (-0.4, 0.4)
+    kernel: str = "cubic"
+    eta: float = 1.2
+    alpha: float = 1.0
+    beta: float = 1.0
+    eps: float = 0.1
+    cfl: float = 0.3
+    wall_d: float = 1.0
+    wall_r0: float = 1.0
+    skin: float = 0.75
+    dtype: str = "float64"
+
+    def replace(self, **changes) -> PipeShockTube:
+        return dataclasses.replace(self, **changes)
+
+    def validate(self) -> None:
+        """Reject bad input with a message naming the field and value (before compiling)."""
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
+        st.ShockTube(left=self.left, right=self.right, gamma=self.gamma).validate()
+        for name in ("radius", "length", "t_end", "scale", "eta", "wall_r0"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {name}={getattr(self, name)}")
+        for name in ("alpha", "beta", "eps", "wall_d", "skin"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {name}={getattr(self, name)}")
+        if not 0 < self.cfl <= 1:
+            raise ValueError(f"cfl must be in (0, 1], got cfl={self.cfl}")
+        if self.n_fluid * self.scale < 100:
+            raise ValueError(
+                f"n_fluid x scale must be at least 100, got {self.n_fluid * self.scale:g}"
+            )
+        kernels.get(self.kernel)
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be float32 or float64, got {self.dtype!r}")
+        s_r = self.spacings()[1]
+        if self.radius < 2 * s_r:
+            raise ValueError(
+                f"radius={self.radius} holds under two right-hand spacings ({s_r:.3g}): "
+                "raise the particle count or the radius"
+            )
+        if not -self.length < self.window[0] < self.window[1] < self.length:
+            raise ValueError(f"window must lie inside the pipe, got {self.window}")
+
+    def spacings(self) -> tuple[float, float]:
+        """(s_L, s_R): the cube root of the volume per particle on each side."""
+        n = self.n_fluid * self.scale
+        ratio = self.left[0] / self.right[0]  # number-density ratio (equal masses)
+        vol = self.length * math.pi * self.radius**2
+        v_l = vol * (1 + 1 / ratio) / n
+        return v_l ** (1 / 3), (v_l * ratio) ** (1 / 3)
+
+    def to_1d(self) -> st.ShockTube:
+        """The 1D problem at the same axial resolution and scheme (spacing s_L, s_R)."""
+        s_l, _ = self.spacings()
+        nl = round(self.length / s_l)
+        return st.ShockTube(
+            left=self.left,
+            right=self.right,
+            gamma=self.gamma,
+            length=self.length,
+            t_end=self.t_end,
+            window=self.window,
+            n_left=nl,
+            kernel=self.kernel,
+            h=None,
+            eta=self.eta,
+            alpha=self.alpha,
+            beta=self.beta,
+            eps=self.eps,
+            dt=None,
+            cfl=self.cfl,
+            ends="fixed",
+            dtype=self.dtype,
+        )
+
+    @property
+    def treatments(self) -> set[str]:
+        return set(self.boundary.split("+"))
+
+
+def fcc(lo, hi, a: float, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Face-centred-cubic lattice points (cube side a, 4 points per cube) inside [lo, hi)."""
+    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    lo, hi, origin = (np.asarray(v, float) for v in (lo, hi, origin))
+    k0 = np.floor((lo - origin) / a) - 1
+    k1 = np.ceil((hi - origin) / a) + 1
+    grid = np.stack(
+        np.meshgrid(*[np.arange(k0[d], k1[d]) for d in range(3)], indexing="ij"), -1
+    ).reshape(-1, 1, 3)
+    p = ((grid + base[None]) * a).reshape(-1, 3) + origin
+    return p[np.all((p >= lo) & (p < hi), axis=1)]
+
+
+def _side(z0, z1, s, radius, depth, origin_z) -> tuple[np.ndarray, np.ndarray]:
+    """Fluid and wall lattice points of one side, z in [z0, z1).
+
+    In each lattice plane (FCC planes are a/2 apart and hold 2 points per a^2) the points
+    nearest the axis are fluid, exactly as many as fill the disc pi R^2 at that density
+    (so the fluid's mean density is the prescribed one even when the pipe is a few spacings
+    across); the next ones out to R + depth are wall points.
+    """
+    a = s * 4 ** (1 / 3)  # cube side: 4 points per a^3 = s^3 per point
+    r_out = radius + depth + a
+    pts = fcc([-r_out, -r_out, z0], [r_out, r_out, z1], a, origin=(-a / 4, -a / 4, origin_z))
+    r = np.hypot(pts[:, 0], pts[:, 1])
+    per_plane = int(round(np.pi * radius**2 / (a * a / 2)))
+    layer = np.round((pts[:, 2] - origin_z) / (a / 2)).astype(int)
+    fluid, wall = [], []
+    for k in np.unique(layer):
+        idx = np.nonzero(layer == k)[0]
+        idx = idx[np.argsort(r[idx], kind="stable")]
+        fluid.append(pts[idx[:per_plane]])
+        rest = idx[per_plane:]
+        wall.append(pts[rest[r[rest] < radius + depth]])
+    return np.concatenate(fluid), np.concatenate(wall)
+
+
+def build(cfg: PipeShockTube):
+    """The Scene, Particles, Params and neighbour search of a pipe shock tube."""
+    cfg.validate()
+    dtype = jnp.float64 if cfg.dtype == "float64" else jnp.float32
+    kern = kernels.get(cfg.kernel)
+    s_l, s_r = cfg.spacings()
+    (rl, _, pl), (rr, _, pr) = cfg.left, cfg.right
+    m = rl * s_l**3
+    h_l, h_r = cfg.eta * s_l, cfg.eta * s_r
+    supp = kern.support * max(h_l, h_r)  # the largest interaction radius at t = 0
+    R, L = cfg.radius, cfg.length
+    tr = cfg.treatments
+    thick = kern.support * 1.05 if "dynamic" in tr else 2.0  # in h, or in spacings
+    groups = []  # (points, rho, e, h, mobile, kind)
+    a_l, a_r = s_l * 4 ** (1 / 3), s_r * 4 ** (1 / 3)
+    z_l, z_r = -a_l / 4, a_r / 4  # lattice planes a quarter cube off the diaphragm
+
+    def add(z0, z1, s, rho, p_gas, h, mobile, origin_z):
+        depth = thick * (h if "dynamic" in tr else s) if tr & {"lj", "dynamic"} else 0.0
+        fluid, wall = _side(z0, z1, s, R, depth, origin_z)
+        e = p_gas / ((cfg.gamma - 1) * rho)
+        groups.append((fluid, rho, e, h, mobile, FLUID))
+        if depth > 0:
+            groups.append((wall, rho, e, h, False, WALL))
+
+    cap_l, cap_r = kern.support * h_l * 1.1, kern.support * h_r * 1.1
+    add(-L, 0.0, s_l, rl, pl, h_l, True, z_l)
+    add(0.0, L, s_r, rr, pr, h_r, True, z_r)
+    add(-L - cap_l, -L, s_l, rl, pl, h_l, False, z_l)
+    add(L, L + cap_r, s_r, rr, pr, h_r, False, z_r)
+    # order: fluid (mobile, then fixed ends), then walls
+    groups.sort(key=lambda g: (g[5], not g[4]))
+    x = np.concatenate([g[0] for g in groups])
+
+    def per(i):
+        return np.concatenate([np.full(len(g[0]), g[i]) for g in groups])
+
+    rho, e, h, mobile, kind = per(1), per(2), per(3), per(4).astype(bool), per(5)
+    particles = Particles.create(
+        x=jnp.asarray(x, dtype),
+        v=jnp.zeros(x.shape, dtype),
+        rho=jnp.asarray(rho, dtype),
+        e=jnp.asarray(e, dtype),
+        m=jnp.asarray(np.full(len(x), m), dtype),
+        h=jnp.asarray(h, dtype),
+        mobile=mobile,
+        kind=kind,
+    )
+    skin = cfg.skin * max(h_l, h_r)
+    # headroom for h growing where the gas expands, and (LJ walls alone) where the
+    # truncated kernel leaves the near-wall density deficient
+    r_cut = supp * (1.3 if tr & {"ghost", "dynamic"} else 2.0)
+    search_reach = r_cut + skin
+    walls = None
+    surfaces = (Pipe(radius=R, axis=2),)
+    ghost = "ghost" in tr
+    if ghost:
+        near = (R - np.hypot(x[:, 0], x[:, 1]) < search_reach) & (kind == FLUID)
+        cap = int(near.sum() * 1.25) + 64
+    walls = Walls(
+        surfaces=surfaces,
+        lj="lj" in tr,
+        dynamic="dynamic" in tr,
+        ghost=ghost,
+        ghost_capacity=cap if ghost else 0,
+        ghost_reach=search_reach if ghost else 0.0,
+    )
+    scene = Scene(
+        dim=3,
+        kernel=kern,
+        eos=IdealGas(gamma=cfg.gamma),
+        density="summation",
+        h_mode="adaptive",
+        eta=cfg.eta,
+        energy=True,
+        viscosity=True,
+        dt=None,
+        cfl=cfg.cfl,
+        walls=walls,
+    )
+    pad = R + 2 * search_reach + 2 * supp
+    zpad = L + max(cap_l, cap_r) + 2 * search_reach
+    search = nb.GridNeighbours(
+        lo=(-pad, -pad, -zpad), hi=(pad, pad, zpad), r_cutoff=r_cut, skin=skin
+    )
+
+    def c(v):
+        return jnp.asarray(v, dtype)
+
+    params = Params(
+        alpha=c(cfg.alpha),
+        beta=c(cfg.beta),
+        eps=c(cfg.eps),
+        wall_d=c(cfg.wall_d),
+        wall_r0=c(cfg.wall_r0 * s_l),
+    )
+    return scene, particles, params, search
+
+
+def core_mask(cfg: PipeShockTube, x) -> np.ndarray:
+    """Particles inside the imaginary pipe of half the diameter (r < R / 2)."""
+    x = np.asarray(x)
+    return np.hypot(x[:, 0], x[:, 1]) < cfg.radius / 2
+
+
+def _fields(fr: dict) -> dict:
+    return {"rho": fr["rho"], "v": fr["v"][:, 2], "p": fr["p"], "e": fr["e"]}
+
+
+def errors(cfg: PipeShockTube, fr: dict) -> dict:
+    """L1 on the window (all fluid and core), and the velocity plateau against u*."""
+    ref = st.ShockTube(left=cfg.left, right=cfg.right, gamma=cfg.gamma, window=cfg.window)
+    z = fr["x"][:, 2]
+    mob = fr["mobile"] & (fr["kind"] == FLUID)
+    core = mob & core_mask(cfg, fr["x"])
+    got = _fields(fr)
+    out = {}
+    for name, sel in (("l1_all", mob), ("l1_core", core)):
+        l1 = st.window_l1(ref, z, sel, got, fr["t"])
+        out[name] = {k: float(v) for k, v in l1.items()}
+    star = exact.star_state(cfg.left, cfg.right, cfg.gamma)
+    rho_r, u_r = cfg.right[0], cfg.right[1]
+    s_shock = (star.rho_r * star.u - rho_r * u_r) / (star.rho_r - rho_r)  # Rankine-Hugoniot
+    zc, zs = star.u * fr["t"], s_shock * fr["t"]
+    a, b = zc + 0.2 * (zs - zc), zs - 0.2 * (zs - zc)
+    band = core & (z >= a) & (z <= b)
+    u_mean = float(np.mean(fr["v"][band, 2])) if band.any() else None
+    out["plateau"] = {
+        "u_star": star.u,
+        "u_core_mean": u_mean,
+        "rel_error": None if u_mean is None else abs(u_mean - star.u) / abs(star.u),
+        "z_range": [a, b],
+        "n": int(band.sum()),
+    }
+    return out
+
+
+def reference_1d(cfg: PipeShockTube) -> dict:
+    """L1 of the 1D run at the same axial resolution and scheme."""
+    res = st.run(cfg.to_1d())
+    return {"l1": res["l1"], "n_left": cfg.to_1d().counts()[0], "steps": res["steps"]}
+
+
+def run(
+    cfg: PipeShockTube = PipeShockTube(),
+    *,
+    out=None,
+    progress=None,
+    frames: int = 5,
+    chunk: int = 10,
+    with_1d: bool = True,
+) -> dict:
+    """Run the pipe shock tube and measure it (see the module docstring).
+
+    Returns a dict with ``n_particles``, ``n_boundary``, ``n_ghost_slots``, ``steps``,
+    ``compile_s``, ``wall_s``, ``s_per_step``, ``particle_steps_per_s``, ``leaked``,
+    ``l1_core``, ``l1_all``, ``plateau``, ``rebuilds``, ``reallocations`` and, with
+    ``with_1d``, ``l1_1d`` with the core-to-1D ratios; the final frame under ``"final"``.
+    """
+    t0 = time.perf_counter()
+    cfg.validate()
+    exact.star_state(cfg.left, cfg.right, cfg.gamma)
+    scene, particles, params, search = build(cfg)
+    res = integrate.run(
+        scene,
+        particles,
+        params,
+        t_end=cfg.t_end,
+        search=search,
+        chunk=chunk,
+        progress=progress,
+        keep_frames=True,
+        frame_dt=cfg.t_end / max(frames - 1, 1),
+    )
+    final = res.frames[-1]
+    kind, mob = final["kind"], final["mobile"]
+    n_mob = int(mob.sum())
+    summary = {
+        "boundary": cfg.boundary,
+        "n_particles": int(np.sum(kind == FLUID)),
+        "n_mobile": n_mob,
+        "n_boundary": int(np.sum(kind == WALL)),
+        "n_ghost_slots": scene.walls.n_ghost,
+        "spacing": list(cfg.spacings()),
+        "steps": res.steps,
+        "t_end": final["t"],
+        "compile_s": res.compile_s,
+        "wall_s": res.wall_s,
+        "s_per_step": res.wall_s / max(res.steps, 1),
+        "particle_steps_per_s": n_mob * res.steps / max(res.wall_s, 1e-12),
+        "leaked": res.leaked,
+        "reflections": res.reflections,
+        "rebuilds": res.rebuilds,
+        "reallocations": res.reallocations,
+        "dtype": cfg.dtype,
+        **errors(cfg, final),
+        "config": dataclasses.asdict(cfg),
+    }
+    if with_1d:
+        ref = reference_1d(cfg)
+        summary["l1_1d"] = ref["l1"]
+        summary["n_1d_left"] = ref["n_left"]
+        summary["core_over_1d"] = {k: summary["l1_core"][k] / ref["l1"][k] for k in st.FIELDS}
+    summary["total_s"] = time.perf_counter() - t0
+    summary["final"] = final
+    if out is not None:
+        from .. import io, plot
+
+        summary["files"] = {
+            "hdf5": str(io.write_frames(out, "pipe_shock_tube", res.frames, meta=summary)),
+            "figure": str(plot.pipe_figure(out, cfg, final, summary)),
+        }
+    return summary

@@ -1,0 +1,164 @@
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jsph import boundaries as bd
+from jsph import integrate
+from jsph.scenes import box
+from jsph.scenes import pipe_shock_tube as pst
+
+
+def test_lj_force_is_eq_12():
+    r0, d = 0.01, 2.0
+    dx = jnp.asarray([[[0.005, 0.0, 0.0], [0.0, 0.02, 0.0]]])  # one inside r0, one beyond
+    r = jnp.linalg.norm(dx, axis=-1)
+    wall = jnp.asarray([[True, True]])
+    acc = bd.lj_acceleration(dx, r, wall, d, r0, 12, 4)
+    want = d * (2.0**12 - 2.0**4) / 0.005**2 * 0.005
+    np.testing.assert_allclose(np.asarray(acc), [[want, 0.0, 0.0]], rtol=1e-12)
+    # linear in D: the derivative is the force per unit D
+    g = jax.grad(lambda dd: bd.lj_acceleration(dx, r, wall, dd, r0, 12, 4)[0, 0])(d)
+    np.testing.assert_allclose(float(g), want / d, rtol=1e-12)
+    assert not bool(jnp.any(bd.lj_acceleration(dx, r, ~wall, d, r0, 12, 4)))
+
+
+def test_pipe_images_mirror_the_values_they_mirror():
+    rng = np.random.default_rng(0)
+    radius = 0.02
+    ang = rng.uniform(0, 2 * np.pi, 50)
+    r = rng.uniform(0.012, 0.0199, 50)
+    x = np.stack([r * np.cos(ang), r * np.sin(ang), rng.uniform(-0.1, 0.1, 50)], -1)
+    v = rng.normal(size=(50, 3))
+    walls = bd.Walls(surfaces=(bd.Pipe(radius),), ghost=True, ghost_capacity=64, ghost_reach=0.01)
+    kind = jnp.zeros(50, jnp.int32)
+    src, over = bd.select_sources(walls, jnp.asarray(x), kind, 0.01)
+    assert not bool(over)
+    gx, gv = bd.images(walls, jnp.asarray(x), jnp.asarray(v), src)
+    src, gx, gv = np.asarray(src), np.asarray(gx), np.asarray(gv)
+    used = src < 50
+    assert used.sum() == 50  # all are within 0.01 of the wall
+    s = src[used]
+    gr = np.hypot(gx[used, 0], gx[used, 1])
+    np.testing.assert_allclose(gr, 2 * radius - r[s], rtol=1e-12)
+    np.testing.assert_allclose(gx[used, 2], x[s, 2])  # same axial position
+    n = x[s, :2] / r[s, None]
+    np.testing.assert_allclose(
+        np.arctan2(gx[used, 1], gx[used, 0]), ang[s] - 2 * np.pi * (ang[s] > np.pi), atol=1e-12
+    )
+    vn, gvn = np.sum(v[s, :2] * n, 1), np.sum(gv[used, :2] * n, 1)
+    np.testing.assert_allclose(gvn, -vn, atol=1e-12)  # normal velocity reversed
+    np.testing.assert_allclose(
+        gv[used, :2] - gvn[:, None] * n, v[s, :2] - vn[:, None] * n, atol=1e-12
+    )
+    np.testing.assert_allclose(gv[used, 2], v[s, 2])
+    field = jnp.asarray(rng.uniform(size=50))
+    np.testing.assert_array_equal(
+        np.asarray(bd.extend(field, jnp.asarray(src)))[50:][used], np.asarray(field)[s]
+    )
+
+
+def test_box_corner_gets_face_and_corner_images():
+    walls = bd.Walls(
+        surfaces=(
+            bd.Plane(0, 0.0, 1),
+            bd.Plane(0, 1.0, -1),
+            bd.Plane(1, 0.0, 1),
+            bd.Plane(1, 1.0, -1),
+        ),
+        ghost=True,
+        ghost_capacity=4,
+        ghost_reach=0.1,
+    )
+    x = jnp.asarray([[0.05, 0.02], [0.5, 0.5]])
+    v = jnp.asarray([[1.0, 2.0], [0.0, 0.0]])
+    src, _ = bd.select_sources(walls, x, jnp.zeros(2, jnp.int32), 0.1)
+    gx, gv = bd.images(walls, x, v, src)
+    got = {
+        tuple(np.round(np.asarray(p), 12)): tuple(np.asarray(q))
+        for p, q, s in zip(gx, gv, np.asarray(src), strict=True)
+        if s < 2
+    }
+    assert got == {
+        (-0.05, 0.02): (-1.0, 2.0),
+        (0.05, -0.02): (1.0, -2.0),
+        (-0.05, -0.02): (-1.0, -2.0),
+    }
+
+
+# Rest test: a uniform gas in a closed 2D box over t = 0.5 (0.6 sound crossings of the box,
+# c = 1.18).  Bounds are on max |v| over all saved frames; LJ walls leave the near-wall
+# density deficient (the kernel is truncated), which drives a transient of about 0.4.
+@pytest.mark.parametrize(("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3), ("lj", 0.6)])
+def test_gas_at_rest_stays_at_rest_in_a_box(boundary, vmax):
+    scene, p, params, search = box.build(dim=2, n=16, boundary=boundary)
+    res = integrate.run(scene, p, params, t_end=0.5, search=search)
+    speeds = [np.abs(f["v"][f["mobile"]]).max() for f in res.frames]
+    assert max(speeds) < vmax
+    assert res.leaked == 0
+
+
+def test_leak_is_counted_when_the_wall_has_no_force():
+    scene, p, params, search = box.build(dim=2, n=16, boundary="lj", wall_d=0.0)
+    p = p._replace(v=jnp.where(p.mobile[:, None], jnp.asarray([1.0, 0.0]), 0.0))  # flow at x = 1
+    res = integrate.run(scene, p, params, t_end=0.06, search=search)
+    fr = res.frames[-1]
+    outside = bd.outside(scene.walls, fr["x"]) & (fr["kind"] == bd.FLUID)
+    assert res.leaked >= outside.sum() >= 16  # at least the column next to the wall is out
+
+
+def _still_pipe(boundary):
+    return pst.PipeShockTube(
+        boundary=boundary,
+        left=(1.0, 0.0, 1.0),
+        right=(1.0, 0.0, 1.0),
+        n_fluid=3000,
+        length=0.15,
+        window=(-0.1, 0.1),
+        t_end=0.05,
+    )
+
+
+# Rest test in the pipe: uniform gas, t = 0.05 (a sound crossing of 1.5 pipe diameters).
+# The FCC lattice cut by a cylinder is not an equilibrium, so the gas relaxes near the wall;
+# measured max |v| (c = 1.18): ghost 0.091, dynamic 0.011, lj+ghost 0.087, lj+dynamic 0.011.
+@pytest.mark.parametrize(
+    ("boundary", "vmax"),
+    [
+        ("ghost", 0.15),
+        ("dynamic", 0.02),
+        ("lj+ghost", 0.15),
+        ("lj+dynamic", 0.02),
+        pytest.param(
+            "lj",
+            0.15,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="LJ walls alone (D=1) let the gas stream into the wall layer: 664 of "
+                "3040 particles cross r=R by t=0.05, max |v| 0.66",
+            ),
+        ),
+    ],
+)
+def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
+    scene, p, params, search = pst.build(_still_pipe(boundary))
+    res = integrate.run(scene, p, params, t_end=0.05, search=search)
+    speeds = [np.abs(f["v"][f["mobile"]]).max() for f in res.frames]
+    assert max(speeds) < vmax
+    assert res.leaked == 0
+
+
+def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
+    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.03)
+    scene, p, params, search = pst.build(cfg)
+    tight = dataclasses.replace(search, capacity_multiplier=1.0)
+    roomy = dataclasses.replace(search, capacity_multiplier=2.0)
+    a = integrate.run(scene, p, params, t_end=cfg.t_end, search=tight, keep_frames=False)
+    b = integrate.run(scene, p, params, t_end=cfg.t_end, search=roomy, keep_frames=False)
+    assert a.reallocations > 0 and b.reallocations == 0
+    for k in ("x", "v", "rho", "e"):
+        np.testing.assert_allclose(
+            getattr(a.particles, k), getattr(b.particles, k), rtol=1e-12, atol=1e-14
+        )
