@@ -10,8 +10,8 @@ Layout (z is the pipe axis, the diaphragm at z = 0, the pipe z in [-0.6, 0.6]):
   the fluid's volume ends at the wall surface r = R and its mean density is the given one;
 * beyond each end, a layer of fixed fluid particles in the initial state (as the 1D
   ``ends="fixed"``), as deep as the kernel support, so the ends neither expand nor leak;
-* wall particles (for ``lj`` and ``dynamic``): the next lattice points outwards, as thick as the kernel support for ``dynamic`` and two layers for ``lj``
-  alone; ``ghost`` mirrors the fluid across r = R and needs no wall particles.
+* wall particles (for ``lj`` and ``dynamic``): the next lattice points outwards, as thick as
+  the kernel support for ``dynamic`` and two spacings for ``lj`` alone; ``ghost`` mirrors the fluid across r = R and needs no wall particles.
 
 ``run`` integrates to t = 0.2 and measures L1 errors against the exact 1D solution on
 |z| <= 0.4, for all fluid particles and for the core r < R / 2, and the velocity plateau
