@@ -11,7 +11,9 @@ circular pipes) and which of the paper's three treatments are on; they combine f
   field values and the normal velocity reversed; the images enter the sums as neighbours.
   Sources are chosen when the neighbour list is rebuilt (with the skin, so an image stays
   valid until the next rebuild) and the images follow their sources every step.  Planes
-  also make the corner and edge images (one reflection per axis, every combination).
+  also make the corner and edge images (one reflection per axis, every combination).  Beside
+  a pipe, planes make no images: they close the pipe's ends, which fixed fluid layers fill,
+  and only reflect particles and count crossings.
 
 Particles are ordered fluid first, then wall particles; ghost images are appended after
 both as extra neighbour columns and never get rows of their own.
@@ -85,9 +87,10 @@ class Walls:
     n1, n2 : exponents of eq. (12), n1 > n2 (12 and 4 as in Liu & Liu 2003).
     ghost_capacity : image slots per image type (set by the scene from its layout).
     ghost_reach : distance from a surface within which particles get images.
-    reflect : fluid particles that cross a surface in a step are put back by specular
-        reflection (position mirrored, normal velocity reversed) and counted; on by default
-        with ghost walls, whose mirror force vanishes as a particle reaches its own image.
+    reflect : indices of the surfaces where moving fluid particles that cross in a step are
+        put back by specular reflection (position mirrored, normal velocity reversed) and
+        counted; by default all surfaces with ghost walls (whose mirror force vanishes as a
+        particle reaches its own image), none otherwise.
     """
 
     surfaces: tuple = ()
@@ -98,25 +101,24 @@ class Walls:
     n2: int = 4
     ghost_capacity: int = 0
     ghost_reach: float = 0.0
-    reflect: bool | None = None
+    reflect: tuple[int, ...] | None = None
 
     def __post_init__(self):
         if self.reflect is None:
-            object.__setattr__(self, "reflect", self.ghost)
+            every = tuple(range(len(self.surfaces))) if self.ghost else ()
+            object.__setattr__(self, "reflect", every)
         if not self.n1 > self.n2:
             raise ValueError(f"eq. (12) needs n1 > n2, got n1={self.n1}, n2={self.n2}")
         if self.ghost and not self.ghost_reach > 0:
             raise ValueError("ghost walls need ghost_reach > 0")
-        axes = [s.axis for s in self.surfaces if isinstance(s, Plane)]
-        pipes = [s for s in self.surfaces if isinstance(s, Pipe)]
-        if self.ghost and pipes and axes:
-            raise ValueError("ghost images of a pipe combined with planes are not supported")
 
     @property
     def image_types(self) -> tuple[tuple[int, ...], ...]:
         """Each image type: the indices of the surfaces it reflects across."""
         planes = [i for i, s in enumerate(self.surfaces) if isinstance(s, Plane)]
         pipes = [(i,) for i, s in enumerate(self.surfaces) if isinstance(s, Pipe)]
+        if pipes:  # planes beside a pipe (its end caps) only reflect and count crossings
+            return tuple(pipes)
         out = list(pipes)
         for k in range(1, 4):
             for combo in itertools.combinations(planes, k):
@@ -283,7 +285,8 @@ def lj_acceleration(pairs_dx, pairs_r, wall_pair, d_strength, r0, n1: int, n2: i
 def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array, Array, Array]:
     """Specular reflection of the fluid particles beyond a surface; also returns how many."""
     count = jnp.asarray(0, jnp.int32)
-    for s in walls.surfaces:
+    for i in walls.reflect:
+        s = walls.surfaces[i]
         beyond = fluid & (s.distance(x) < 0)
         rx, rv = _reflect(s, x, v)
         x = jnp.where(beyond[:, None], rx, x)
@@ -301,6 +304,6 @@ def outside(walls: Walls, x) -> np.ndarray:
     return np.asarray(out)
 
 
-def leaked(walls: Walls, x, kind) -> int:
-    """The number of fluid particles that are beyond a wall surface."""
-    return int(np.sum(outside(walls, x) & (np.asarray(kind) == FLUID)))
+def leaked(walls: Walls, x, kind, mobile) -> int:
+    """The number of moving fluid particles that are beyond a wall surface."""
+    return int(np.sum(outside(walls, x) & (np.asarray(kind) == FLUID) & np.asarray(mobile)))

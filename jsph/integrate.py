@@ -273,7 +273,7 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
             t=p.t + dt,
         )
         reflections = carry.reflections
-        if scene.walls is not None and scene.walls.reflect:
+        if scene.walls is not None and scene.walls.reflect:  # a non-empty tuple
             fluid = q.mobile & (q.kind == bd.FLUID)
             rx, rv, k = bd.reflect_back(scene.walls, q.x, q.v, fluid)
             q = q._replace(x=rx, v=rv)
@@ -298,13 +298,13 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
 
 
 def _beyond(scene: Scene, p: Particles) -> Array:
-    """Fluid particles beyond a wall surface (all False without walls)."""
+    """Moving fluid particles beyond a wall surface (all False without walls)."""
     if scene.walls is None:
         return jnp.zeros(p.n, bool)
     out = jnp.zeros(p.n, bool)
     for s in scene.walls.surfaces:
         out = out | (s.distance(p.x) < 0)
-    return out & (p.kind == bd.FLUID)
+    return out & p.mobile & (p.kind == bd.FLUID)
 
 
 def density_at(scene: Scene, search, p: Particles, nbrs, params: Params) -> Particles:

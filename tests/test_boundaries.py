@@ -162,3 +162,32 @@ def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
         np.testing.assert_allclose(
             getattr(a.particles, k), getattr(b.particles, k), rtol=1e-12, atol=1e-14
         )
+
+
+@pytest.mark.slow
+def test_reduced_pipe_shock_tube_captures_the_shock():
+    """The pipe at a fifth of the default size (about 10 000 fluid particles), ghost walls.
+
+    Measured: core L1 / 1D L1 at the same axial resolution 1.38, 0.63, 1.47, 0.70 (rho, v, p,
+    e); velocity plateau 2.2 % from u*.
+    """
+    res = pst.run(pst.PipeShockTube(boundary="ghost", scale=0.2))
+    assert res["leaked"] == 0
+    for k in ("rho", "v", "p", "e"):
+        assert res["l1_core"][k] <= 1.5 * res["l1_1d"][k], k
+        assert res["l1_core"][k] < 0.03, k
+    assert res["plateau"]["rel_error"] < 0.03
+
+
+def test_reflecting_walls_put_crossers_back_and_count_them():
+    walls = bd.Walls(surfaces=(bd.Pipe(0.02), bd.Plane(2, 0.6, -1)), reflect=(0, 1))
+    x = jnp.asarray([[0.021, 0.0, 0.0], [0.0, 0.0, 0.61], [0.01, 0.0, 0.0]])
+    v = jnp.asarray([[1.0, 0.5, 0.2], [0.1, 0.0, 2.0], [1.0, 0.0, 0.0]])
+    fluid = jnp.asarray([True, True, True])
+    rx, rv, n = bd.reflect_back(walls, x, v, fluid)
+    assert int(n) == 2
+    np.testing.assert_allclose(
+        np.asarray(rx), [[0.019, 0, 0], [0, 0, 0.59], [0.01, 0, 0]], atol=1e-15
+    )
+    np.testing.assert_allclose(np.asarray(rv), [[-1.0, 0.5, 0.2], [0.1, 0, -2.0], [1.0, 0, 0]])
+    assert not bd.outside(walls, rx).any()

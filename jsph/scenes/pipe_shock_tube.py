@@ -10,8 +10,11 @@ Layout (z is the pipe axis, the diaphragm at z = 0, the pipe z in [-0.6, 0.6]):
   the fluid's volume ends at the wall surface r = R and its mean density is the given one;
 * beyond each end, a layer of fixed fluid particles in the initial state (as the 1D
   ``ends="fixed"``), as deep as the kernel support, so the ends neither expand nor leak;
-* wall particles (for ``lj`` and ``dynamic``): the next lattice points outwards, as thick as
-  the kernel support for ``dynamic`` and two spacings for ``lj`` alone; ``ghost`` mirrors the fluid across r = R and needs no wall particles.
+* wall particles (for ``lj`` and ``dynamic``): the next lattice points outwards, as thick
+  as the kernel support for ``dynamic`` and two spacings for ``lj`` alone; ``ghost``
+  mirrors the fluid across r = R and needs no wall particles (and reflects particles that
+  cross r = R, counting them).  With every treatment the end planes z = +-L reflect
+  particles back into the pipe (the fixed end layers alone let them through at the wall).
 
 ``run`` integrates to t = 0.2 and measures L1 errors against the exact 1D solution on
 |z| <= 0.4, for all fluid particles and for the core r < R / 2, and the velocity plateau
@@ -30,7 +33,7 @@ import numpy as np
 
 from .. import exact, integrate, kernels
 from .. import neighbours as nb
-from ..boundaries import FLUID, WALL, Pipe, Walls
+from ..boundaries import FLUID, WALL, Pipe, Plane, Walls
 from ..eos import IdealGas
 from ..scene import Scene
 from ..state import Params, Particles
@@ -178,7 +181,12 @@ def _side(z0, z1, s, radius, depth, origin_z) -> tuple[np.ndarray, np.ndarray]:
     for k in np.unique(layer):
         idx = np.nonzero(layer == k)[0]
         idx = idx[np.argsort(r[idx], kind="stable")]
-        fluid.append(pts[idx[:per_plane]])
+        f = pts[idx[:per_plane]].copy()
+        # the last few may lie a fraction of a spacing beyond r = R: mirror them inside
+        rf = np.hypot(f[:, 0], f[:, 1])
+        out = rf >= radius
+        f[out, :2] *= ((2 * radius - rf[out]) / rf[out] * (1 - 1e-9))[:, None]
+        fluid.append(f)
         rest = idx[per_plane:]
         wall.append(pts[rest[r[rest] < radius + depth]])
     return np.concatenate(fluid), np.concatenate(wall)
@@ -238,7 +246,13 @@ def build(cfg: PipeShockTube):
     r_cut = supp * (1.3 if tr & {"ghost", "dynamic"} else 2.0)
     search_reach = r_cut + skin
     walls = None
-    surfaces = (Pipe(radius=R, axis=2),)
+    # the end planes reflect (the fixed end layers alone let particles through at the
+    # wall); the pipe wall itself reflects only with ghost walls
+    surfaces = (
+        Pipe(radius=R, axis=2),
+        Plane(axis=2, position=-L, side=1),
+        Plane(axis=2, position=L, side=-1),
+    )
     ghost = "ghost" in tr
     if ghost:
         near = (R - np.hypot(x[:, 0], x[:, 1]) < search_reach) & (kind == FLUID)
@@ -250,6 +264,7 @@ def build(cfg: PipeShockTube):
         ghost=ghost,
         ghost_capacity=cap if ghost else 0,
         ghost_reach=search_reach if ghost else 0.0,
+        reflect=(0, 1, 2) if ghost else (1, 2),
     )
     scene = Scene(
         dim=3,
