@@ -392,10 +392,13 @@ def brute_force(x, cutoff: float) -> set[tuple[int, int]]:
     return set(zip(a.tolist(), b.tolist(), strict=True))
 
 
-def pairs_of(idx, cutoff: float | None = None, x=None) -> set[tuple[int, int]]:
-    """The set of ordered pairs a dense list holds (optionally only those within cutoff)."""
+def pairs_of(idx, cutoff: float | None = None, x=None, n_points=None) -> set[tuple[int, int]]:
+    """The set of ordered pairs a dense list holds (optionally only those within cutoff).
+
+    ``n_points``: the empty-slot marker, when the list has fewer rows than points.
+    """
     idx = np.asarray(idx)
-    n = idx.shape[0]
+    n = idx.shape[0] if n_points is None else n_points
     a, k = np.nonzero(idx < n)
     b = idx[a, k]
     if cutoff is not None:

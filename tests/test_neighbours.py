@@ -140,7 +140,7 @@ def test_grid_rows_and_absent_points():
     nbrs = search.allocate(pts, rows=1000)
     assert nbrs.idx.shape[0] == 1000
     want = {(a, b) for a, b in nb.brute_force(x, 0.1) if a < 1000}
-    assert nb.pairs_of(nbrs.idx) == want
+    assert nb.pairs_of(nbrs.idx, n_points=len(pts)) == want
     assert int(nbrs.max_run) < 200  # the far points did not pile into one cell
 
 
