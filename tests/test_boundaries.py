@@ -191,3 +191,13 @@ def test_reflecting_walls_put_crossers_back_and_count_them():
     )
     np.testing.assert_allclose(np.asarray(rv), [[-1.0, 0.5, 0.2], [0.1, 0, -2.0], [1.0, 0, 0]])
     assert not bd.outside(walls, rx).any()
+
+
+# The same in 3D (6^3 fluid particles, t = 0.3): measured max |v| 1.5e-15 (ghost with face,
+# edge and corner images), 2.9e-5 (dynamic).
+@pytest.mark.parametrize(("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3)])
+def test_gas_at_rest_stays_at_rest_in_a_3d_box(boundary, vmax):
+    scene, p, params, search = box.build(dim=3, n=6, boundary=boundary)
+    res = integrate.run(scene, p, params, t_end=0.3, search=search)
+    assert max(np.abs(f["v"][f["mobile"]]).max() for f in res.frames) < vmax
+    assert res.leaked == 0
