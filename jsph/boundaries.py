@@ -39,8 +39,8 @@ __all__ = [
     "Walls",
     "GhostList",
     "lj_acceleration",
+    "beyond",
     "outside",
-    "leaked",
 ]
 
 FLUID, WALL = 0, 1
@@ -119,7 +119,7 @@ class Walls:
         pipes = [(i,) for i, s in enumerate(self.surfaces) if isinstance(s, Pipe)]
         if pipes:  # planes beside a pipe (its end caps) only reflect and count crossings
             return tuple(pipes)
-        out = list(pipes)
+        out = []
         for k in range(1, 4):
             for combo in itertools.combinations(planes, k):
                 ax = [self.surfaces[i].axis for i in combo]
@@ -231,29 +231,28 @@ def extend(a: Array, src: Array) -> Array:
     return jnp.concatenate([a, jnp.take(a, src, axis=0, mode="clip")])
 
 
+def augment(walls: Walls, x: Array, v: Array, src: Array) -> tuple[Array, Array]:
+    """Positions and velocities of the particles followed by their images at ``src``."""
+    gx, gv = images(walls, x, v, src)
+    return jnp.concatenate([x, gx]), jnp.concatenate([v, gv])
+
+
 def ghost_update(walls: Walls, search, x, v, kind, gl: GhostList, radius) -> tuple:
     """Keep or rebuild the list over particles + images; returns it and the augmented x, v.
 
     Rebuilding (when any point, image included, moved half a skin) reselects the sources.
     """
-    reach = walls.ghost_reach
-
-    def augment(src):
-        gx, gv = images(walls, x, v, src)
-        return jnp.concatenate([x, gx]), jnp.concatenate([v, gv])
-
-    xa, _ = augment(gl.src)
+    xa, va = augment(walls, x, v, gl.src)
     ra = extend(radius, gl.src)
 
     def rebuild():
-        src, over = select_sources(walls, x, kind, reach)
-        xb, _ = augment(src)
-        new = search.rebuild(xb, gl.nbrs, extend(radius, src))
-        return GhostList(new, src, gl.overflow | over)
+        src, over = select_sources(walls, x, kind, walls.ghost_reach)
+        xb, vb = augment(walls, x, v, src)
+        rb = extend(radius, src)
+        new = search.rebuild(xb, gl.nbrs, rb)
+        return GhostList(new, src, gl.overflow | over), xb, vb, rb
 
-    gl = jax.lax.cond(search.stale(xa, gl.nbrs, ra), rebuild, lambda: gl)
-    xa, va = augment(gl.src)
-    ra = extend(radius, gl.src)
+    gl, xa, va, ra = jax.lax.cond(search.stale(xa, gl.nbrs, ra), rebuild, lambda: (gl, xa, va, ra))
     flag = gl.nbrs.did_buffer_overflow | search._too_far(ra)
     return gl._replace(nbrs=dataclasses.replace(gl.nbrs, did_buffer_overflow=flag)), xa, va
 
@@ -266,10 +265,20 @@ def ghost_allocate(walls: Walls, search, x, v, kind, radius, rows: int, extra: i
             f"more particles near the walls than ghost_capacity={walls.ghost_capacity} "
             "image slots per image type"
         )
-    gx, _ = images(walls, x, v, src)
-    xa = jnp.concatenate([x, gx])
+    xa, _ = augment(walls, x, v, src)
     nbrs = search.allocate(xa, extend(radius, src), extra_capacity=extra, rows=rows)
     return GhostList(nbrs, src, jnp.asarray(False))
+
+
+def ghost_grow(walls: Walls, search, x, v, gl: GhostList, radius) -> GhostList:
+    """A larger list over particles + images after an overflow (host), same sources."""
+    if bool(gl.overflow):
+        raise ValueError(
+            "more particles came within reach of the walls than the "
+            f"ghost_capacity={walls.ghost_capacity} image slots per image type"
+        )
+    xa, _ = augment(walls, x, v, gl.src)
+    return gl._replace(nbrs=search.grow(xa, gl.nbrs, extend(radius, gl.src)))
 
 
 def lj_acceleration(pairs_dx, pairs_r, wall_pair, d_strength, r0, n1: int, n2: int) -> Array:
@@ -295,15 +304,14 @@ def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array,
     return x, v, count
 
 
-def outside(walls: Walls, x) -> np.ndarray:
-    """Boolean per particle: beyond some wall surface (host, numpy)."""
-    x = jnp.asarray(x)
+def beyond(walls: Walls, x: Array) -> Array:
+    """Boolean per point: beyond some wall surface (pure ``jnp``)."""
     out = jnp.zeros(x.shape[0], bool)
     for s in walls.surfaces:
         out = out | (s.distance(x) < 0)
-    return np.asarray(out)
+    return out
 
 
-def leaked(walls: Walls, x, kind, mobile) -> int:
-    """The number of moving fluid particles that are beyond a wall surface."""
-    return int(np.sum(outside(walls, x) & (np.asarray(kind) == FLUID) & np.asarray(mobile)))
+def outside(walls: Walls, x) -> np.ndarray:
+    """``beyond`` on the host, for arrays of a frame."""
+    return np.asarray(beyond(walls, jnp.asarray(x)))

@@ -301,10 +301,7 @@ def _beyond(scene: Scene, p: Particles) -> Array:
     """Moving fluid particles beyond a wall surface (all False without walls)."""
     if scene.walls is None:
         return jnp.zeros(p.n, bool)
-    out = jnp.zeros(p.n, bool)
-    for s in scene.walls.surfaces:
-        out = out | (s.distance(p.x) < 0)
-    return out & p.mobile & (p.kind == bd.FLUID)
+    return bd.beyond(scene.walls, p.x) & p.mobile & (p.kind == bd.FLUID)
 
 
 def density_at(scene: Scene, search, p: Particles, nbrs, params: Params) -> Particles:
@@ -402,15 +399,7 @@ def regrow(scene: Scene, search, p: Particles, nbrs):
     radius = interaction_radius(scene, h)
     try:
         if isinstance(nbrs, bd.GhostList):
-            if bool(nbrs.overflow):
-                raise SimulationError(
-                    "more particles came within reach of the walls than the "
-                    f"ghost_capacity={scene.walls.ghost_capacity} image slots per image type"
-                )
-            gx, _ = bd.images(scene.walls, p.x, p.v, nbrs.src)
-            xa = jnp.concatenate([p.x, gx])
-            inner = search.grow(xa, nbrs.nbrs, bd.extend(radius, nbrs.src))
-            return nbrs._replace(nbrs=inner)
+            return bd.ghost_grow(scene.walls, search, p.x, p.v, nbrs, radius)
         return search.grow(p.x, nbrs, radius)
     except ValueError as err:
         raise SimulationError(str(err)) from None

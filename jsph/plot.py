@@ -151,7 +151,7 @@ def pipe_figure(out, cfg, fr: dict, summary: dict, name: str = "pipe_shock_tube"
     core = mob & pst.core_mask(cfg, fr["x"])
     zs = np.linspace(-cfg.length, cfg.length, 2000)
     ref = st.exact_fields(ref_cfg, zs, fr["t"])
-    got = {"rho": fr["rho"], "v": fr["v"][:, 2], "p": fr["p"], "e": fr["e"]}
+    got = pst.frame_fields(fr)
     fig, axes = plt.subplots(2, 4, figsize=(16, 7), constrained_layout=True, sharex=True)
     for row, (sel, what, key) in enumerate(
         ((mob, "all fluid", "l1_all"), (core, "core r < R/2", "l1_core"))

@@ -39,7 +39,16 @@ from ..scene import Scene
 from ..state import Params, Particles
 from . import shock_tube as st
 
-__all__ = ["PipeShockTube", "BOUNDARIES", "build", "run", "fcc", "reference_1d", "core_mask"]
+__all__ = [
+    "PipeShockTube",
+    "BOUNDARIES",
+    "build",
+    "run",
+    "fcc",
+    "reference_1d",
+    "core_mask",
+    "frame_fields",
+]
 
 BOUNDARIES = ("ghost", "dynamic", "lj", "lj+ghost", "lj+dynamic")
 
@@ -304,7 +313,8 @@ def core_mask(cfg: PipeShockTube, x) -> np.ndarray:
     return np.hypot(x[:, 0], x[:, 1]) < cfg.radius / 2
 
 
-def _fields(fr: dict) -> dict:
+def frame_fields(fr: dict) -> dict:
+    """rho, v (the axial component), p, e of a frame."""
     return {"rho": fr["rho"], "v": fr["v"][:, 2], "p": fr["p"], "e": fr["e"]}
 
 
@@ -314,7 +324,7 @@ def errors(cfg: PipeShockTube, fr: dict) -> dict:
     z = fr["x"][:, 2]
     mob = fr["mobile"] & (fr["kind"] == FLUID)
     core = mob & core_mask(cfg, fr["x"])
-    got = _fields(fr)
+    got = frame_fields(fr)
     out = {}
     for name, sel in (("l1_all", mob), ("l1_core", core)):
         l1 = st.window_l1(ref, z, sel, got, fr["t"])
