@@ -467,6 +467,85 @@ def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_files_and_json(args: argparse.Namespace, res: dict) -> None:
+    for kind, path in res.get("files", {}).items():
+        print(f"wrote {kind}: {path}")
+    if args.json:
+        print(json.dumps({k: v for k, v in res.items() if k != "final"}))
+
+
+def cmd_sedov(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    from .scenes import sedov
+
+    cfg = sedov.Sedov(
+        dim=args.dim,
+        n=args.n,
+        gamma=args.gamma,
+        t_end=args.t_end,
+        h_cap=args.h_cap,
+        dtype="float32" if args.float32 else "float64",
+    )
+    cfg.validate()
+    bar = Progress(not args.quiet, f"sedov {cfg.dim}D")
+    try:
+        res = sedov.run(cfg, out=args.out, progress=bar)
+    finally:
+        bar.close()
+    print(
+        f"Sedov-Taylor blast, {cfg.dim}D: {res['n_particles']} particles, {res['steps']} steps; "
+        f"compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s; leaked {res['leaked']}; "
+        f"min rho {res['min_rho']:.3g}, min e {res['min_e']:.3g}"
+    )
+    print("| t | R (SPH, density peak) | R (self-similar) | error |\n|---|---|---|---|")
+    for row in res["radius"]:
+        print(
+            f"| {row['t']:.4f} | {row['r_sph']:.4f} | {row['r_exact']:.4f} | "
+            f"{100 * row['rel_err']:+.1f} % |"
+        )
+    print(f"mean |error| over t >= t_end / 2: {100 * res['radius_err_late']:.1f} %")
+    _print_files_and_json(args, res)
+    return 0
+
+
+def cmd_blast_waves(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    from .scenes import blast_waves as bw
+
+    cfg = bw.BlastWaves(
+        n=args.n,
+        t_end=args.t_end,
+        energy_form=args.energy_form,
+        switch=args.switch,
+        dtype="float32" if args.float32 else "float64",
+    )
+    cfg.validate()
+    if not args.no_reference and args.reference is None and abs(cfg.t_end - 0.038) > 1e-12:
+        raise CliError("the stored reference is at t = 0.038; use --no-reference at other times")
+    ref = None if args.no_reference else bw.read_reference(args.reference or bw.REFERENCE)
+    bar = Progress(not args.quiet, "blast-waves")
+    try:
+        res = bw.run(cfg, out=args.out, progress=bar, reference=ref)
+    finally:
+        bar.close()
+    print(
+        f"Woodward-Colella blast waves: {cfg.n} particles, {res['steps']} steps to "
+        f"t = {res['t_end']:.4g}; compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s; "
+        f"leaked {res['leaked']}; min rho {res['min_rho']:.3g}, min e {res['min_e']:.3g}, "
+        f"peak rho {res['max_rho']:.3g}"
+    )
+    if res["l1"] is not None:
+        print(
+            "L1 against the reference: " + ", ".join(f"{k} {v:.4g}" for k, v in res["l1"].items())
+        )
+    _print_files_and_json(args, res)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jsph", description="jsph: differentiable SPH in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -493,6 +572,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
     _add_run_options(p)
     p.set_defaults(func=cmd_pipe_shock_tube)
+    p = sub.add_parser("sedov", help="the Sedov-Taylor point blast (2D/3D) against R(t)")
+    p.add_argument("--dim", type=int, default=2, help="2 or 3")
+    p.add_argument("--n", type=int, default=64, help="particles across the unit box")
+    p.add_argument("--gamma", type=float, default=1.4)
+    p.add_argument("--t-end", type=float, default=0.08)
+    p.add_argument("--h-cap", type=float, default=2.0, help="h_max / initial h, in [1, 2]")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_sedov)
+    p = sub.add_parser("blast-waves", help="Woodward-Colella blast waves between two walls (1D)")
+    p.add_argument("--n", type=int, default=400, help="particles on [0, 1]")
+    p.add_argument("--t-end", type=float, default=0.038)
+    p.add_argument("--energy-form", choices=("symmetric", "own"), default="own")
+    p.add_argument("--switch", action="store_true", help="Morris-Monaghan viscosity switch")
+    p.add_argument("--reference", metavar="CSV", help="reference profile (default: the stored)")
+    p.add_argument("--no-reference", action="store_true", help="no L1 (no reference needed)")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_blast_waves)
     p = sub.add_parser("run", help="run a scene file (TOML)")
     p.add_argument("file", help="scene file, e.g. experiments/scenes/sod.toml")
     _add_run_options(p)

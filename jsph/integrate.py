@@ -90,6 +90,8 @@ def cutoff_radius(scene: Scene, h: Array) -> Array:
 def smoothing_length(scene: Scene, p: Particles) -> Array:
     if scene.h_mode == "adaptive":
         h = physics.adaptive_h(p.m, p.rho, scene.eta, scene.dim)
+        if scene.h_max is not None:
+            h = jnp.minimum(h, scene.h_max)
         return jnp.where(p.mobile, h, p.h)
     return p.h
 

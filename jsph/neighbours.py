@@ -125,7 +125,7 @@ class GridList:
 
 @dataclass(frozen=True)
 class GridNeighbours:
-    """Cell search by sorting in 2D or 3D, with a skin (see the module docstring).
+    """Cell search by sorting in 1D, 2D or 3D, with a skin (see the module docstring).
 
     A pair (a, b) is listed when |x_ab| < (R_a + R_b) / 2 + skin, with R the per-point
     interaction radius (kernel support times h) inflated by ``radius_margin``: exactly the
@@ -155,8 +155,10 @@ class GridNeighbours:
     block: int = 2048
 
     def __post_init__(self):
-        if len(self.lo) not in (2, 3) or len(self.hi) != len(self.lo):
-            raise ValueError(f"GridNeighbours needs a 2D or 3D box, got lo={self.lo} hi={self.hi}")
+        if len(self.lo) not in (1, 2, 3) or len(self.hi) != len(self.lo):
+            raise ValueError(
+                f"GridNeighbours needs a 1D, 2D or 3D box, got lo={self.lo} hi={self.hi}"
+            )
         if not self.r_cutoff > 0 or not self.skin >= 0:
             raise ValueError(f"need r_cutoff > 0 and skin >= 0, got {self.r_cutoff}, {self.skin}")
         if np.any(np.asarray(self.hi) <= np.asarray(self.lo)):
@@ -189,13 +191,17 @@ class GridNeighbours:
         slin = lin[order]
         k = self.cells_per_reach
         dim = len(shape)
-        offs = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * (dim - 1), indexing="ij"), -1)
-        offs = jnp.asarray(offs.reshape(-1, dim - 1), jnp.int32)  # [C, d-1]
-        lead = c[:, None, :-1] + offs[None]  # [M, C, d-1] neighbour columns
-        ok = jnp.all((lead >= 0) & (lead < jnp.asarray(shape[:-1], jnp.int32)), axis=-1)
-        col = lead[..., 0]
-        for d in range(1, dim - 1):
-            col = col * shape[d] + lead[..., d]
+        if dim == 1:  # one column: the whole line
+            col = jnp.zeros((x.shape[0], 1), jnp.int32)
+            ok = jnp.ones((x.shape[0], 1), bool)
+        else:
+            offs = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * (dim - 1), indexing="ij"), -1)
+            offs = jnp.asarray(offs.reshape(-1, dim - 1), jnp.int32)  # [C, d-1]
+            lead = c[:, None, :-1] + offs[None]  # [M, C, d-1] neighbour columns
+            ok = jnp.all((lead >= 0) & (lead < jnp.asarray(shape[:-1], jnp.int32)), axis=-1)
+            col = lead[..., 0]
+            for d in range(1, dim - 1):
+                col = col * shape[d] + lead[..., d]
         zl = jnp.clip(c[:, None, -1] - k, 0, shape[-1] - 1)
         zh = jnp.clip(c[:, None, -1] + k, 0, shape[-1] - 1)
         start = jnp.searchsorted(slin, col * shape[-1] + zl, side="left")

@@ -175,3 +175,58 @@ def pipe_figure(out, cfg, fr: dict, summary: dict, name: str = "pipe_shock_tube"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def sedov_figure(out, cfg, fr: dict, rows: list[dict], name: str = "sedov") -> Path:
+    """Shock radius against time (SPH and self-similar), and the final density against r."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    t = np.array([row["t"] for row in rows])
+    ts = np.linspace(0, cfg.t_end, 200)
+    ax[0].plot(ts, cfg.exact_radius(ts), "k-", lw=1, label="self-similar R(t)")
+    ax[0].plot(t, [row["r_sph"] for row in rows], "o", label="SPH (density peak)")
+    ax[0].set(xlabel="t", ylabel="shock radius", title=f"Sedov-Taylor blast, {cfg.dim}D")
+    ax[0].legend(fontsize=8)
+    fluid = fr["kind"] == 0
+    r = np.linalg.norm(fr["x"][fluid] - 0.5, axis=1)
+    ax[1].plot(r, fr["rho"][fluid], ".", ms=1, alpha=0.4, rasterized=True)
+    ax[1].axvline(cfg.exact_radius(fr["t"]), color="k", lw=1, label="exact shock radius")
+    ax[1].axhline(
+        (cfg.gamma + 1) / (cfg.gamma - 1),
+        color="0.5",
+        ls="--",
+        lw=1,
+        label="strong-shock density jump",
+    )
+    ax[1].set(xlabel="r", ylabel="ρ", title=f"density at t = {fr['t']:.3g}, N = {int(fluid.sum())}")
+    ax[1].legend(fontsize=8)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def blast_waves_figure(
+    out, fr: dict, ref: dict | None, l1: dict | None, name="blast_waves"
+) -> Path:
+    """rho, v, p, e against x of the Woodward-Colella problem, with the reference run."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+    x = fr["x"][:, 0]
+    got = {"rho": fr["rho"], "v": fr["v"][:, 0], "p": fr["p"], "e": fr["e"]}
+    for ax, (k, label) in zip(
+        axes.flat, (("rho", "ρ"), ("v", "v"), ("p", "p"), ("e", "e")), strict=True
+    ):
+        if ref is not None:
+            ax.plot(ref["x"], ref[k], "k-", lw=1, label=f"reference ({len(ref['x'])} particles)")
+        ax.plot(x, got[k], ".", ms=2, label="SPH")
+        title = label if l1 is None else f"{label}   L1 = {l1[k]:.4g}"
+        ax.set(xlabel="x", ylabel=label, title=title)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Woodward-Colella blast waves, {len(x)} particles, t = {fr['t']:.3g}")
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

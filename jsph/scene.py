@@ -27,6 +27,8 @@ class Scene:
     h_mode : ``"constant"`` or ``"adaptive"`` (h = eta (m / rho)^(1/dim), from the previous
         density).
     eta : smoothing-length factor for the adaptive mode.
+    h_max : cap on the adaptive h (None: no cap).  A blast that empties a region would
+        otherwise grow h there past the neighbour search's cut-off; the cap keeps it inside.
     energy : integrate the energy equation (eq. 8); off for barotropic fluids.
     viscosity : Monaghan artificial viscosity (eqs. 9-11).
     conductivity : Price (2008) artificial conductivity on the internal energy.
@@ -44,6 +46,7 @@ class Scene:
     density: str = "summation"
     h_mode: str = "constant"
     eta: float = 1.3
+    h_max: float | None = None
     energy: bool = True
     viscosity: bool = True
     conductivity: bool = False
@@ -64,5 +67,7 @@ class Scene:
             raise ValueError(f"dt must be positive, got dt={self.dt}")
         if not 0 < self.cfl <= 1:
             raise ValueError(f"cfl must be in (0, 1], got cfl={self.cfl}")
+        if self.h_max is not None and not self.h_max > 0:
+            raise ValueError(f"h_max must be positive, got h_max={self.h_max}")
         if not self.eta > 0:
             raise ValueError(f"eta must be positive, got eta={self.eta}")

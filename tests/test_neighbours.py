@@ -103,7 +103,7 @@ def _pairs_within(x, radius, skin=0.0):
     return set(zip(a.tolist(), b.tolist(), strict=True))
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [1, 2, 3])
 @pytest.mark.parametrize("cells_per_reach", [1, 2])
 def test_grid_matches_brute_force_with_per_point_radii(dim, cells_per_reach):
     x = jump_nd(dim)
