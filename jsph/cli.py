@@ -96,6 +96,12 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--alpha-min", type=float, help="floor of the switch (0.25)")
     p.add_argument(
+        "--grad-h",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="solve h and rho together, with the grad-h terms (adaptive h only)",
+    )
+    p.add_argument(
         "--energy-form",
         choices=("symmetric", "own"),
         help="eq. (8) as written, or with the particle's own pressure only",
@@ -136,6 +142,7 @@ def shock_tube_config(args: argparse.Namespace, base=None):
         "conductivity",
         "switch",
         "alpha_min",
+        "grad_h",
         "energy_form",
         "layout",
         "window",

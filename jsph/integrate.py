@@ -83,12 +83,16 @@ CHECKED = ("rho", "e", "v", "x", "h")  # checked for NaN/Inf every step (the fir
 COURANT_REFUSE = 2.0  # a fixed dt beyond this multiple of the Courant-1 limit stops a run
 
 
+GRADH_MARGIN = 1.2  # grad-h solves h within this factor of its estimate; the search covers it
+
+
 def cutoff_radius(scene: Scene, h: Array) -> Array:
-    return scene.kernel.support * jnp.max(h)
+    margin = GRADH_MARGIN if scene.h_mode == "gradh" else 1.0
+    return margin * scene.kernel.support * jnp.max(h)
 
 
 def smoothing_length(scene: Scene, p: Particles) -> Array:
-    if scene.h_mode == "adaptive":
+    if scene.h_mode in ("adaptive", "gradh"):  # grad-h: the estimate its solve starts from
         h = physics.adaptive_h(p.m, p.rho, scene.eta, scene.dim)
         if scene.h_max is not None:
             h = jnp.minimum(h, scene.h_max)
@@ -108,6 +112,9 @@ class Forces(NamedTuple):
     dt_rule: Array  # the next step: fixed, or cfl x dt_limit
     dt_limit: Array  # the stability limit (Courant number 1)
     dav: Array | None  # d alpha_a / dt of the viscosity switch (None without it)
+    pi: Array  # [R, K] Pi_ab (zeros without viscosity)
+    gradh: physics.GradH | None  # own-h kernel gradients (h_mode "gradh" only)
+    omega: Array | None  # [N] the grad-h factors Omega_a
     cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
     cols_v: Callable  # velocities -> neighbour columns (images reflected)
     m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
@@ -187,7 +194,24 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     pairs = physics.geometry(xa, cols(h), nbrs.idx, scene.kernel, scene.dim, include)
     nr = nbrs.idx.shape[0]
     rho = p.rho
-    if scene.density == "summation":
+    gh = omega = None
+    if scene.h_mode == "gradh":
+        evolves = _evolves(scene, p)
+        gh = physics.grad_h_terms(
+            pairs,
+            m_cols,
+            cols(h),
+            scene.kernel,
+            scene.dim,
+            scene.eta,
+            solve=p.mobile[:nr],
+            h_max=scene.h_max,
+            clip=GRADH_MARGIN,
+        )
+        rho = jnp.where(evolves, _pad(gh.rho, n), p.rho)
+        omega = jnp.where(evolves, _pad(gh.omega, n), 1.0)
+        h = jnp.where(p.mobile, _pad(gh.h[:nr], n), h)
+    elif scene.density == "summation":
         rho_sum = _pad(
             physics.summation_density(pairs, m_cols, cols(h), scene.kernel, scene.dim), n
         )
@@ -197,6 +221,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     t_ab = physics.pressure_term(pairs, cols(pres), cols(rho))
     mu_max = jnp.zeros(nr, rho.dtype)
     alpha, dav = params.alpha, None
+    pi = jnp.zeros_like(t_ab)
     if scene.viscosity:
         av = cols(p.av) if scene.switch else None
         pi, mu = physics.viscosity(pairs, va, cols(rho), cols(c), params, av=av)
@@ -207,7 +232,12 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
             div_v = -physics.continuity_rate(pairs, m_cols, va) / rho[:nr]
             rate = physics.switch_rate(p.av[:nr], div_v, h[:nr], c[:nr], params)
             dav = jnp.where(p.mobile, _pad(rate, n), 0.0)
-    acc = physics.momentum_rate(pairs, m_cols, t_ab)
+    if gh is not None:
+        acc = physics.grad_h_momentum_rate(
+            pairs, gh, m_cols, cols(pres), cols(rho), cols(omega), pi
+        )
+    else:
+        acc = physics.momentum_rate(pairs, m_cols, t_ab)
     if walls is not None and walls.lj:
         wall_pair = pairs.listed & physics.gather(cols(p.kind == bd.WALL), pairs.j)
         acc = acc + bd.lj_acceleration(
@@ -216,7 +246,9 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     dv = jnp.where(p.mobile[:, None], _pad(acc, n), 0.0)
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
-    return Forces(pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, cols, cols_v, m_cols), nbrs
+    return Forces(
+        pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, cols, cols_v, m_cols
+    ), nbrs
 
 
 def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> tuple[Array, Array]:
@@ -225,10 +257,22 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
     evolves = _evolves(scene, p)
     de = jnp.zeros_like(f.rho)
     if scene.energy:
-        t_e = f.t_ab
-        if scene.energy_form == "own":
-            t_e = physics.own_pressure_term(f.pairs, f.t_ab, f.cols(f.pressure), f.cols(f.rho))
-        de = physics.energy_rate(f.pairs, f.m_cols, t_e, f.cols_v(v))
+        if f.gradh is not None:  # its energy equation is the own-pressure form
+            de = physics.grad_h_energy_rate(
+                f.pairs,
+                f.gradh,
+                f.m_cols,
+                f.cols(f.pressure),
+                f.cols(f.rho),
+                f.cols(f.omega),
+                f.pi,
+                f.cols_v(v),
+            )
+        else:
+            t_e = f.t_ab
+            if scene.energy_form == "own":
+                t_e = physics.own_pressure_term(f.pairs, f.t_ab, f.cols(f.pressure), f.cols(f.rho))
+            de = physics.energy_rate(f.pairs, f.m_cols, t_e, f.cols_v(v))
         if scene.conductivity:
             de = de + physics.conductivity_rate(
                 f.pairs, f.m_cols, f.cols(p.e), f.cols(f.pressure), f.cols(f.rho), params
@@ -643,6 +687,11 @@ def run(
                 f"fluid particle {i} at x={np.asarray(particles.x[i])} is outside the walls"
             )
     search = nb.SortedNeighbours() if search is None else search
+    if scene.h_mode == "gradh" and not isinstance(search, nb.SortedNeighbours):
+        raise ValueError(
+            "h_mode='gradh' needs a search with one cut-off for all pairs (SortedNeighbours); "
+            f"{type(search).__name__} lists pairs by their mean h"
+        )
     if resume is not None:
         carry = restore(scene, search, resume, params, t_end)
     else:

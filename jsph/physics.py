@@ -32,6 +32,10 @@ __all__ = [
     "energy_rate",
     "conductivity_rate",
     "adaptive_h",
+    "GradH",
+    "grad_h_terms",
+    "grad_h_momentum_rate",
+    "grad_h_energy_rate",
 ]
 
 
@@ -188,3 +192,98 @@ def switch_rate(av: Array, div_v: Array, h: Array, c: Array, params: Params) -> 
 def adaptive_h(m: Array, rho: Array, eta: float, dim: int) -> Array:
     """h_a = eta (m_a / rho_a)^(1/dim): a fixed number of neighbours per smoothing volume."""
     return eta * (m / rho) ** (1.0 / dim)
+
+
+class GradH(NamedTuple):
+    """Per-pair kernel gradients at each particle's own h, and the grad-h factors."""
+
+    h: Array  # [M] the consistent h_a (columns)
+    rho: Array  # [R] rho_a = sum_b m_b W(r_ab, h_a)
+    omega: Array  # [R] Omega_a
+    dw_a: Array  # [R, K, d] grad_a W(r_ab, h_a)
+    dw_b: Array  # [R, K, d] grad_a W(r_ab, h_b)
+
+
+def _own_h_sums(pairs: Pairs, m: Array, h_rows: Array, kernel: Kernel, dim: int):
+    """rho_a(h_a) = sum_b m_b W(r_ab, h_a) and d rho_a / d h_a, self terms included."""
+    mb = gather(m, pairs.j)
+    ha = h_rows[:, None]
+    zero = jnp.zeros_like(h_rows)
+    mr = rows(m, pairs)
+    rho = mr * kernel.w(zero, h_rows, dim) + _sum(mb * kernel.w(pairs.r, ha, dim), pairs.mask)
+    drho = mr * kernel.dw_dh(zero, h_rows, dim) + _sum(
+        mb * kernel.dw_dh(pairs.r, ha, dim), pairs.mask
+    )
+    return rho, drho
+
+
+def grad_h_terms(
+    pairs: Pairs,
+    m: Array,
+    h: Array,
+    kernel: Kernel,
+    dim: int,
+    eta: float,
+    *,
+    solve: Array,
+    iterations: int = 3,
+    h_max: float | None = None,
+    clip: float = 1.2,
+) -> GradH:
+    """Consistent h and density, and Springel & Hernquist's (2002) grad-h factor.
+
+    h_a and rho_a solve rho_a = sum_b m_b W(r_ab, h_a) with h_a = eta (m_a / rho_a)^(1/d):
+    ``iterations`` Newton steps on g(h) = rho(h) - m (eta / h)^d from the given h (the rows
+    with ``solve`` false keep theirs), h kept within a factor ``clip`` of the given h.  Then
+    Omega_a = 1 + h_a / (d rho_a) d rho_a / d h_a.
+    """
+    nr = pairs.j.shape[0]
+    hr = h0 = rows(h, pairs)
+    mr = rows(m, pairs)
+    for _ in range(iterations):
+        rho, drho = _own_h_sums(pairs, m, hr, kernel, dim)
+        target = mr * (eta / hr) ** dim
+        g = rho - target
+        dg = drho + dim * target / hr
+        step = jnp.where(dg != 0, g / jnp.where(dg != 0, dg, 1.0), 0.0)
+        new = jnp.clip(hr - step, h0 / clip, h0 * clip)
+        if h_max is not None:
+            new = jnp.minimum(new, h_max)
+        hr = jnp.where(solve, new, hr)
+    rho, drho = _own_h_sums(pairs, m, hr, kernel, dim)
+    omega = 1.0 + hr / (dim * rho) * drho
+    hc = jnp.concatenate([hr, h[nr:]])
+    hb = gather(hc, pairs.j)
+
+    def grad(hk):
+        dwdr = jnp.where(pairs.mask, kernel.dw_dr(pairs.r, hk, dim), 0.0)
+        return (dwdr / pairs.r)[..., None] * pairs.dx
+
+    return GradH(h=hc, rho=rho, omega=omega, dw_a=grad(hr[:, None]), dw_b=grad(hb))
+
+
+def grad_h_momentum_rate(
+    pairs: Pairs, gh: GradH, m: Array, p: Array, rho: Array, omega: Array, pi: Array
+) -> Array:
+    """dv_a/dt = -sum_b m_b [P_a/(Omega_a rho_a^2) grad_a W(h_a) + P_b/(Omega_b rho_b^2)
+    grad_a W(h_b) + Pi_ab (grad_a W(h_a) + grad_a W(h_b)) / 2]  (Springel & Hernquist 2002;
+    eqs. 5, 11 with variable h).  ``p``, ``rho``, ``omega`` are column arrays."""
+    q = p / (omega * rho**2)
+    qa = rows(q, pairs)[:, None, None]
+    qb = gather(q, pairs.j)[..., None]
+    f = qa * gh.dw_a + qb * gh.dw_b + 0.5 * pi[..., None] * (gh.dw_a + gh.dw_b)
+    return -_sum(gather(m, pairs.j)[..., None] * f, pairs.mask)
+
+
+def grad_h_energy_rate(
+    pairs: Pairs, gh: GradH, m: Array, p: Array, rho: Array, omega: Array, pi: Array, v: Array
+) -> Array:
+    """de_a/dt = P_a/(Omega_a rho_a^2) sum_b m_b v_ab . grad_a W(h_a)
+    + 1/2 sum_b m_b Pi_ab v_ab . (grad_a W(h_a) + grad_a W(h_b)) / 2  (eq. 8 with variable h;
+    with ``grad_h_momentum_rate`` the total energy is conserved)."""
+    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    mb = gather(m, pairs.j)
+    qa = rows(p / (omega * rho**2), pairs)
+    own = qa * _sum(mb * jnp.sum(vab * gh.dw_a, axis=-1), pairs.mask)
+    visc = 0.25 * _sum(mb * pi * jnp.sum(vab * (gh.dw_a + gh.dw_b), axis=-1), pairs.mask)
+    return own + visc

@@ -11,7 +11,7 @@ from .eos import IdealGas
 __all__ = ["Scene", "DENSITY_FORMS", "H_MODES"]
 
 DENSITY_FORMS = ("summation", "continuity")
-H_MODES = ("constant", "adaptive")
+H_MODES = ("constant", "adaptive", "gradh")
 
 
 @dataclass(frozen=True)
@@ -24,8 +24,11 @@ class Scene:
     kernel : a ``jsph.kernels`` kernel.
     eos : equation of state (``jsph.eos``).
     density : ``"summation"`` (eq. 6) or ``"continuity"`` (eq. 7).
-    h_mode : ``"constant"`` or ``"adaptive"`` (h = eta (m / rho)^(1/dim), from the previous
-        density).
+    h_mode : ``"constant"``, ``"adaptive"`` (h = eta (m / rho)^(1/dim), from the previous
+        density, kernels at the pair mean h), or ``"gradh"``: h and rho solved together each
+        evaluation, kernels at each particle's own h, with Springel & Hernquist's grad-h
+        terms (``physics.grad_h_terms``; needs summation density and a search with one
+        cut-off for all, such as the 1D sorted search).
     eta : smoothing-length factor for the adaptive mode.
     h_max : cap on the adaptive h (None: no cap).  A blast that empties a region would
         otherwise grow h there past the neighbour search's cut-off; the cap keeps it inside.
@@ -63,6 +66,8 @@ class Scene:
             raise ValueError(f"density must be one of {DENSITY_FORMS}, got {self.density!r}")
         if self.h_mode not in H_MODES:
             raise ValueError(f"h_mode must be one of {H_MODES}, got {self.h_mode!r}")
+        if self.h_mode == "gradh" and self.density != "summation":
+            raise ValueError("h_mode='gradh' needs density='summation'")
         if self.dt is not None and not self.dt > 0:
             raise ValueError(f"dt must be positive, got dt={self.dt}")
         if not 0 < self.cfl <= 1:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jsph import integrate, physics
+from jsph import neighbours as nb
 from jsph.neighbours import SortedNeighbours
 from jsph.scenes import shock_tube as st
 
@@ -235,3 +236,39 @@ def test_hard_problems_complete_positive_and_bounded(name, bound):
     res = st.run(st.problem(name, energy_form="own"))
     assert res["min_rho"] > 0 and res["min_e"] > 0
     assert res["l1"]["rho"] < bound
+
+
+def test_grad_h_solves_h_and_rho_together_and_conserves_energy():
+    """grad-h: after the solve every moving particle has rho = m (eta / h) (1D) to 1e-6, the
+    grad-h factor Omega is 1 in the uniform states and not at the shock, and the total
+    energy is conserved as with the pair-mean h."""
+    cfg = st.DEFAULT.replace(grad_h=True, t_end=0.1)
+    res = st.run(cfg)
+    fr = res["final"]
+    mob = fr["mobile"]
+    assert res["energy_drift"] < 1e-10
+    scene, p, params = st.build(cfg)
+    assert scene.h_mode == "gradh"
+    search = nb.SortedNeighbours()
+    state = p._replace(
+        x=jnp.asarray(fr["x"]), rho=jnp.asarray(fr["rho"]), h=jnp.asarray(fr["h"]),
+        e=jnp.asarray(fr["e"]), v=jnp.asarray(fr["v"]),
+    )  # fmt: skip
+    nbrs = integrate.allocate(scene, search, state)
+    f, _ = integrate.forces(scene, search, state, nbrs, params)
+    h, rho, omega = (np.asarray(a) for a in (f.h, f.rho, f.omega))
+    rel = np.abs(rho * h / (cfg.eta * np.asarray(p.m)) - 1)[mob]
+    assert rel.max() < 1e-6
+    x = fr["x"][:, 0]
+    calm = mob & (np.abs(x + 0.45) < 0.05)  # undisturbed left state
+    assert np.abs(omega[calm] - 1).max() < 1e-3
+    assert np.abs(omega[mob] - 1).max() > 0.05  # the jumps make Omega differ from 1
+
+
+def test_grad_h_refuses_a_search_without_one_cutoff():
+    scene, p, params = st.build(st.DEFAULT.replace(grad_h=True))
+    grid = nb.GridNeighbours(lo=(-1.0,), hi=(1.0,), r_cutoff=0.1)
+    with pytest.raises(ValueError, match="needs a search with one cut-off"):
+        integrate.run(scene, p, params, t_end=0.01, search=grid)
+    with pytest.raises(ValueError, match="grad_h needs the adaptive h"):
+        st.BOOK.replace(grad_h=True).validate()

@@ -57,7 +57,9 @@ class ShockTube:
     kernel, h, density, alpha, beta, dt, ends, eta, cfl, conductivity : the scheme.
         ``switch`` turns on the Morris-Monaghan viscosity switch: each particle's alpha
         lives in [alpha_min, alpha], starting at alpha (beta scales with it).  ``h`` is
-        a constant smoothing length, or None for the adaptive h = eta m / rho.  ``dt`` is a
+        a constant smoothing length, or None for the adaptive h = eta m / rho; ``grad_h``
+        (with h None) solves h and rho together and adds the grad-h terms (the energy
+        equation then takes the own-pressure form).  ``dt`` is a
         fixed step or None for the CFL rule.  ``ends`` is ``"free"`` (the book's) or
         ``"fixed"``: a layer of frozen particles in the initial state beyond each end,
         wide enough to fill the kernel support, so the ends do not expand.
@@ -84,6 +86,7 @@ class ShockTube:
     eps: float = 0.1
     conductivity: bool = False
     alpha_u: float = 1.0
+    grad_h: bool = False
     switch: bool = False
     alpha_min: float = Params._field_defaults["alpha_min"]  # see Params
     dt: float | None = 0.005
@@ -135,6 +138,11 @@ class ShockTube:
             raise ValueError(f"smoothing length h must be positive, got h={self.h}")
         if self.density not in DENSITY_FORMS:
             raise ValueError(f"density must be one of {DENSITY_FORMS}, got {self.density!r}")
+        if self.grad_h and (self.h is not None or self.density != "summation"):
+            raise ValueError(
+                "grad_h needs the adaptive h (h=None) and summation density, got "
+                f"h={self.h}, density={self.density!r}"
+            )
         if self.ends not in ENDS:
             raise ValueError(f"ends must be one of {ENDS}, got {self.ends!r}")
         if self.energy_form not in ENERGY_FORMS:
@@ -292,7 +300,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         kernel=kern,
         eos=eos,
         density=cfg.density,
-        h_mode="constant" if cfg.h is not None else "adaptive",
+        h_mode="constant" if cfg.h is not None else ("gradh" if cfg.grad_h else "adaptive"),
         eta=cfg.eta,
         energy=True,
         viscosity=True,
