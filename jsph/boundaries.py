@@ -85,7 +85,9 @@ class Walls:
     surfaces : planes and pipes bounding the fluid.
     lj, dynamic, ghost : the treatments (any combination; see the module docstring).
     n1, n2 : exponents of eq. (12), n1 > n2 (12 and 4 as in Liu & Liu 2003).
-    ghost_capacity : image slots per image type (set by the scene from its layout).
+    ghost_capacity : image slots per image type (set by the scene from its layout): one
+        number for every type, or a tuple with one per type of ``image_types`` (a box's
+        corners need far fewer slots than its faces).
     ghost_reach : distance from a surface within which particles get images.
     reflect : indices of the surfaces where moving fluid particles that cross in a step are
         put back by specular reflection (position mirrored, normal velocity reversed) and
@@ -99,7 +101,7 @@ class Walls:
     ghost: bool = False
     n1: int = 12
     n2: int = 4
-    ghost_capacity: int = 0
+    ghost_capacity: int | tuple[int, ...] = 0
     ghost_reach: float = 0.0
     reflect: tuple[int, ...] | None = None
 
@@ -111,6 +113,12 @@ class Walls:
             raise ValueError(f"eq. (12) needs n1 > n2, got n1={self.n1}, n2={self.n2}")
         if self.ghost and not self.ghost_reach > 0:
             raise ValueError("ghost walls need ghost_reach > 0")
+        if isinstance(self.ghost_capacity, tuple) and self.ghost:
+            if len(self.ghost_capacity) != len(self.image_types):
+                raise ValueError(
+                    f"ghost_capacity has {len(self.ghost_capacity)} entries for "
+                    f"{len(self.image_types)} image types"
+                )
 
     @property
     def image_types(self) -> tuple[tuple[int, ...], ...]:
@@ -128,8 +136,23 @@ class Walls:
         return tuple(out)
 
     @property
+    def capacities(self) -> tuple[int, ...]:
+        """Image slots of each image type."""
+        if isinstance(self.ghost_capacity, tuple):
+            return self.ghost_capacity
+        return (self.ghost_capacity,) * len(self.image_types)
+
+    def slots(self) -> list[tuple[tuple[int, ...], int, int]]:
+        """(image type, first slot, end slot) of each image type's block of slots."""
+        out, start = [], 0
+        for combo, cap in zip(self.image_types, self.capacities, strict=True):
+            out.append((combo, start, start + cap))
+            start += cap
+        return out
+
+    @property
     def n_ghost(self) -> int:
-        return len(self.image_types) * self.ghost_capacity if self.ghost else 0
+        return sum(self.capacities) if self.ghost else 0
 
     def sums_include_walls(self) -> bool:
         return self.dynamic
@@ -167,18 +190,24 @@ class GhostList(NamedTuple):
         return self.nbrs.idx
 
 
+def near_surfaces(walls: Walls, combo, x, kind, reach: float):
+    """Fluid particles within ``reach`` of every surface of the image type ``combo``."""
+    near = kind == FLUID
+    for i in combo:
+        d = walls.surfaces[i].distance(x)
+        near = near & (d < reach) & (d > -reach)
+    return near
+
+
 def select_sources(walls: Walls, x: Array, kind: Array, reach: float) -> tuple[Array, Array]:
     """Image sources: fluid particles within ``reach`` of every surface of an image type."""
     n = x.shape[0]
     srcs, over = [], jnp.asarray(False)
-    for combo in walls.image_types:
-        near = kind == FLUID
-        for i in combo:
-            d = walls.surfaces[i].distance(x)
-            near = near & (d < reach) & (d > -reach)
-        (s,) = jnp.nonzero(near, size=walls.ghost_capacity, fill_value=n)
+    for combo, cap in zip(walls.image_types, walls.capacities, strict=True):
+        near = near_surfaces(walls, combo, x, kind, reach)
+        (s,) = jnp.nonzero(near, size=cap, fill_value=n)
         srcs.append(s)
-        over = over | (jnp.sum(near) > walls.ghost_capacity)
+        over = over | (jnp.sum(near) > cap)
     return jnp.concatenate(srcs), over
 
 
@@ -187,10 +216,9 @@ def images(walls: Walls, x: Array, v: Array, src: Array) -> tuple[Array, Array]:
     n = x.shape[0]
     xs = jnp.take(x, src, axis=0, mode="clip")
     vs = jnp.take(v, src, axis=0, mode="clip")
-    cap = walls.ghost_capacity
     out_x, out_v = [], []
-    for t, combo in enumerate(walls.image_types):
-        gx, gv = xs[t * cap : (t + 1) * cap], vs[t * cap : (t + 1) * cap]
+    for combo, a, b in walls.slots():
+        gx, gv = xs[a:b], vs[a:b]
         for i in combo:
             gx, gv = _reflect(walls.surfaces[i], gx, gv)
         out_x.append(gx)
@@ -211,18 +239,17 @@ def image_mass(walls: Walls, x: Array, m: Array, src: Array) -> Array:
     n = x.shape[0]
     ms = jnp.take(m, src, axis=0, mode="clip")
     xs = jnp.take(x, src, axis=0, mode="clip")
-    cap = walls.ghost_capacity
     out = []
-    for t, combo in enumerate(walls.image_types):
-        f = jnp.ones(cap, m.dtype)
+    for combo, a, b in walls.slots():
+        f = jnp.ones(b - a, m.dtype)
         for i in combo:
             surf = walls.surfaces[i]
             if isinstance(surf, Pipe):
-                rel, _ = surf._radial(xs[t * cap : (t + 1) * cap])
+                rel, _ = surf._radial(xs[a:b])
                 r = jnp.sqrt(jnp.maximum(jnp.sum(rel * rel, axis=-1), 1e-300))
                 r = jnp.maximum(r, 0.5 * surf.radius)  # bounded factor for sources far inside
                 f = f * (2 * surf.radius - r) / r
-        out.append(ms[t * cap : (t + 1) * cap] * f)
+        out.append(ms[a:b] * f)
     return jnp.where(src < n, jnp.concatenate(out), 0.0)
 
 

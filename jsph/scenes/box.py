@@ -7,11 +7,13 @@ as deep as the kernel support.  A wall treatment that works keeps the gas at res
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import jax.numpy as jnp
 import numpy as np
 
+from .. import boundaries as bd
 from .. import kernels
 from .. import neighbours as nb
 from ..boundaries import FLUID, WALL, Plane, Walls
@@ -82,9 +84,15 @@ def build(
         lj="lj" in tr,
         dynamic="dynamic" in tr,
         ghost="ghost" in tr,
-        ghost_capacity=int(len(fluid) * 0.8) + 16 if "ghost" in tr else 0,
         ghost_reach=reach if "ghost" in tr else 0.0,
     )
+    if walls.ghost:  # slots per image type: 1.5x the sources of the initial layout, + 16
+        kind_j = jnp.asarray(kind)
+        counts = [
+            int(jnp.sum(bd.near_surfaces(walls, combo, jnp.asarray(x), kind_j, reach)))
+            for combo in walls.image_types
+        ]
+        walls = dataclasses.replace(walls, ghost_capacity=tuple(int(1.5 * c) + 16 for c in counts))
     scene = Scene(
         dim=dim,
         kernel=kern,
