@@ -44,11 +44,11 @@ def _write(rows: list[dict]) -> None:
         w.writerows(rows)
     lines = [
         "| problem | N | scheme | completes | min ρ | min e | leaked | error ρ (Sedov: R) "
-        "| L1 v | L1 p | L1 e | steps | wall s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| L1 v | L1 p | L1 e | steps | wall s | note |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        cells = [r[k] for k in COLUMNS[:-1]]
+        cells = [r.get(k) for k in COLUMNS]
         lines.append("| " + " | ".join(_fmt(c) for c in cells) + " |")
     (OUT / "blasts.md").write_text("\n".join(lines) + "\n")
 
@@ -81,7 +81,7 @@ def main() -> None:
                 row.update(
                     completed=True,
                     error_rho=res["radius_err_late"],
-                    note="error = mean |R_SPH/R - 1|, t >= t_end/2",
+                    note="error = mean abs(R_SPH / R - 1) over t >= t_end / 2",
                 )
             except SimulationError as err:
                 row.update(completed=False, note=str(err).split(";")[0])
