@@ -553,6 +553,39 @@ def cmd_blast_waves(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from . import bench
+
+    out = args.out or "experiments/results/bench" + ("_quick" if args.quick else "")
+    parts = (
+        tuple(args.parts.split(","))
+        if args.parts
+        else ("first", "throughput", "accuracy", "scaling")
+    )
+    bad = set(parts) - {"first", "throughput", "accuracy", "scaling"}
+    if bad:
+        raise CliError(
+            f"--parts: unknown part(s) {sorted(bad)}; use first,throughput,accuracy,scaling"
+        )
+    log = (lambda s: print(s, flush=True)) if not args.quiet else (lambda s: None)
+    res = bench.run(quick=args.quick, out=out, log=log, parts=parts)
+    tp = res.get("throughput_3d")
+    if tp and "s_per_step" in tp:
+        print(
+            f"3D step, {tp['n']} particles, {tp['dtype']}: {tp['s_per_step']:.3f} s/step, "
+            f"{tp['particle_steps_per_s']:.3g} particle-steps/s, "
+            f"{tp['pair_interactions_per_s']:.3g} pairs/s"
+            + (f", {tp['x_floor']:.0f}x the flop floor" if tp.get("x_floor") else "")
+        )
+    if "first_result_s" in res:
+        print(f"first result (fresh jsph shock-tube): {res['first_result_s']:.1f} s")
+    print(f"wrote tables and figures under {out} ({res['total_s']:.0f} s)")
+    if args.json:
+        keep = {k: v for k, v in res.items() if k not in ("accuracy", "scaling")}
+        print(json.dumps(keep))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jsph", description="jsph: differentiable SPH in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -596,6 +629,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-reference", action="store_true", help="no L1 (no reference needed)")
     _add_run_options(p)
     p.set_defaults(func=cmd_blast_waves)
+    p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
+    p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
+    p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")
+    p.add_argument("--out", metavar="DIR", help="tables and figures (experiments/results/bench)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    p.add_argument("--quiet", action="store_true", help="no per-run lines")
+    p.set_defaults(func=cmd_bench)
     p = sub.add_parser("run", help="run a scene file (TOML)")
     p.add_argument("file", help="scene file, e.g. experiments/scenes/sod.toml")
     _add_run_options(p)

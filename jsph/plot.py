@@ -230,3 +230,63 @@ def blast_waves_figure(
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def accuracy_figure(out, rows: list[dict], peers=(), pareto=None, name="accuracy") -> Path:
+    """L1(rho) and L1(v) against steady wall time, one line per configuration; the Pareto
+    front of jsph's points (lower-left is better) drawn as a step line, peers as markers."""
+    out = Path(out)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
+    configs = list(dict.fromkeys(r["config"] for r in rows))
+    for ax, field in zip(axes, ("rho", "v"), strict=True):
+        for cfg in configs:
+            pts = sorted(
+                (r["wall_s"], r[f"l1_{field}"], r["n"]) for r in rows if r["config"] == cfg
+            )
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, lw=1, label=cfg)
+        if pareto is not None:
+            pts = [(r["wall_s"], r[f"l1_{field}"]) for r in rows]
+            front = sorted(pts[i] for i in pareto(pts))
+            ax.step([p[0] for p in front], [p[1] for p in front], "k-", where="post", lw=2.2,
+                    alpha=0.35, label="jsph Pareto front")  # fmt: skip
+        col = {"rho": 2, "v": 3}[field]
+        for label, n, *vals in peers:
+            val, wall = vals[col - 2], vals[-1]
+            if val is not None:
+                ax.plot(wall, val, "s", mfc="none", mec="crimson", ms=7)
+                ax.annotate(f"{label} {n}", (wall, val), fontsize=7, color="crimson",
+                            xytext=(4, 2), textcoords="offset points")  # fmt: skip
+        ax.set(xscale="log", yscale="log", xlabel="steady wall time, s (compile excluded)",
+               ylabel=f"L1 {field} on [-0.4, 0.4], t = 0.2",
+               title=f"Liu & Liu shock tube: L1 {field} against cost")  # fmt: skip
+        ax.grid(True, which="both", alpha=0.2)
+    axes[0].legend(fontsize=7, loc="lower left")
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def scaling_figure(out, rows: list[dict], name="scaling") -> Path:
+    """Seconds per step against N (log-log), per dimension and dtype, with an O(N) line."""
+    out = Path(out)
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    for dim in sorted({r["dim"] for r in rows}):
+        for dtype, ls in (("float64", "-"), ("float32", "--")):
+            pts = sorted(
+                (r["n"], r["s_per_step"]) for r in rows if r["dim"] == dim and r["dtype"] == dtype
+            )
+            if pts:
+                ax.plot(*zip(*pts, strict=True), "o" + ls, label=f"{dim}D {dtype}")
+    ns = np.array([r["n"] for r in rows], float)
+    ref = max(rows, key=lambda r: r["n"])
+    xs = np.array([ns.min(), ns.max()])
+    ax.plot(xs, ref["s_per_step"] * xs / ref["n"], "k:", label="O(N)")
+    ax.set(xscale="log", yscale="log", xlabel="particles N", ylabel="seconds per step",
+           title="jsph step time against N (2-core CPU)")  # fmt: skip
+    ax.grid(True, which="both", alpha=0.2)
+    ax.legend(fontsize=8)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,459 @@
+"""The benchmark: speed against error, throughput and scaling, and the flop floor.
+
+``jsph bench`` (or ``python experiments/bench.py``) runs four parts and writes tables and
+figures under ``--out`` (default ``experiments/results/bench``):
+
+* accuracy against cost on the Liu & Liu shock tube (``accuracy``): for each scheme
+  configuration of ``CONFIGS`` and particle counts 400 x 2^k, L1 of rho, v, p, e on
+  [-0.4, 0.4] at t = 0.2, steps, compile time and the steady wall time (compile excluded);
+  ``accuracy.{csv,md,png}``, the Pareto front of L1 against wall time marked.
+* throughput of the 3D step (``throughput``): a 3D gas in a closed box (ghost walls) with
+  a pressure pulse, density, momentum and energy, the neighbour list maintained with a skin
+  inside the scan: particle-steps and pair interactions per second.
+* scaling (``scaling``): 1D, 2D and 3D from 10^3 particles upwards, float64 and float32:
+  seconds per step, rates, rebuild time and frequency, peak memory; ``scaling.{csv,md,png}``.
+* the floor: XLA's own count of the flops of one force evaluation (``cost_analysis``),
+  divided by the pairs, against this CPU's peak (``PEAK_FLOPS``); every throughput row
+  gives its time as a multiple of that floor.
+
+Each throughput and scaling point runs in a fresh process, so its peak memory is its own.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["CONFIGS", "PEAK_FLOPS", "accuracy", "throughput", "scaling", "first_result", "run"]
+
+# name -> changes to the Liu & Liu shock tube (``shock_tube.DEFAULT`` unless "book")
+CONFIGS: dict[str, dict] = {
+    "book (cubic, h 1.5 dx, dt fixed)": {"book": True},
+    "default (quintic, adaptive h, CFL 0.3)": {},
+    "default, centred layout": {"layout": "centred"},
+    "centred, CFL 0.5": {"layout": "centred", "cfl": 0.5},
+    "centred, viscosity switch": {"layout": "centred", "switch": True},
+    "centred, grad-h": {"layout": "centred", "grad_h": True},
+    "centred, continuity density": {"layout": "centred", "density": "continuity"},
+    "centred, conductivity": {"layout": "centred", "conductivity": True},
+    "cubic, eta 1.3": {"kernel": "cubic", "eta": 1.3},
+}
+QUICK_CONFIGS = ("book (cubic, h 1.5 dx, dt fixed)", "centred, CFL 0.5")
+
+# Peak of this machine's CPU: 2 cores x 2.6 GHz x 2 AVX-512 FMA units x 2 flops x lanes
+# (16 in float32, 8 in float64).  An assumption about the FMA units, stated as such.
+CORES, GHZ = os.cpu_count() or 2, 2.6
+PEAK_FLOPS = {"float32": CORES * GHZ * 1e9 * 2 * 2 * 16, "float64": CORES * GHZ * 1e9 * 2 * 2 * 8}
+
+# published or measured-by-the-issue peers on this machine: (label, N, rho, v, p, e, wall s)
+PEERS = (
+    ("PySPH MAGMA2", 400, 0.0031, 0.0059, 0.0033, 0.0074, 3.2),
+    ("PySPH MAGMA2", 800, 0.0016, None, None, None, 8.9),
+    ("PySPH MAGMA2", 1600, 0.00082, None, None, None, 29.0),
+    ("PySPH TSPH", 3200, 0.00060, None, None, None, 109.0),
+    ("book Fortran", 400, 0.016, None, None, None, 0.014),
+    ("book Fortran", 4000, 0.0056, None, None, None, 6.3),
+)
+FIELDS = ("rho", "v", "p", "e")
+
+
+def _shock_tube_config(changes: dict, res: int):
+    from .scenes import shock_tube as st
+
+    changes = dict(changes)
+    if changes.pop("book", False):  # the book's h and dt, scaled with the spacing
+        base = st.BOOK
+        return base.replace(resolution=res, h=base.h / res, dt=base.dt / res, **changes)
+    return st.DEFAULT.replace(resolution=res, **changes)
+
+
+def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None) -> list[dict]:
+    """L1 against steady wall time for each configuration and N = 400 x 2^k (float64).
+
+    A configuration stops growing N once one run takes longer than ``budget_s`` (its next
+    would take about four times as long); the rows say where each stopped.
+    """
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from .integrate import SimulationError
+    from .scenes import shock_tube as st
+
+    rows: list[dict] = []
+    for name in configs or CONFIGS:
+        for k in ks:
+            cfg = _shock_tube_config(CONFIGS[name], 2**k)
+            row = {"config": name, "n": 400 * 2**k}
+            try:
+                res = st.run(cfg)
+            except SimulationError as err:
+                row["note"] = str(err).split(";")[0]
+                rows.append(row)
+                break
+            row.update({f"l1_{f}": res["l1"][f] for f in FIELDS})
+            row.update(steps=res["steps"], compile_s=res["compile_s"], wall_s=res["wall_s"])
+            rows.append(row)
+            log(_line(row))
+            if out is not None:
+                write_accuracy(out, rows)
+            if budget_s is not None and res["wall_s"] > budget_s:
+                break
+    if out is not None:
+        write_accuracy(out, rows)
+    return rows
+
+
+def _line(row: dict) -> str:
+    bits = [f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()]
+    return "  ".join(bits)
+
+
+def pareto(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the points no other point beats on both cost and error (lower is better)."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    front, best = [], math.inf
+    for i in order:
+        if points[i][1] < best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+def write_accuracy(out, rows: list[dict]) -> dict:
+    """accuracy.csv, accuracy.md and accuracy.png (L1 rho and v against wall time)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols = ["config", "n", *[f"l1_{f}" for f in FIELDS], "steps", "compile_s", "wall_s", "note"]
+    with (out / "accuracy.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, cols)
+        w.writeheader()
+        w.writerows(rows)
+    done = [r for r in rows if "wall_s" in r]
+    front = {id(done[i]) for i in pareto([(r["wall_s"], r["l1_rho"]) for r in done])}
+    lines = [
+        "| configuration | N | L1 ρ | L1 v | L1 p | L1 e | steps | compile s | wall s | front |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if "wall_s" not in r:
+            lines.append(f"| {r['config']} | {r['n']} | stopped: {r.get('note', '')} |||||||")
+            continue
+        lines.append(
+            f"| {r['config']} | {r['n']} | "
+            + " | ".join(f"{r[f'l1_{f}']:.3g}" for f in FIELDS)
+            + f" | {r['steps']} | {r['compile_s']:.2f} | {r['wall_s']:.3g} | "
+            + ("ρ" if id(r) in front else "")
+            + " |"
+        )
+    (out / "accuracy.md").write_text("\n".join(lines) + "\n")
+    files = {"csv": str(out / "accuracy.csv"), "md": str(out / "accuracy.md")}
+    if done:
+        from . import plot
+
+        files["png"] = str(plot.accuracy_figure(out, done, PEERS, pareto))
+    return files
+
+
+# ----------------------------------------------------------------------------- throughput
+
+
+def _pulse_box(dim: int, n_side: int, dtype: str):
+    """A closed box (ghost walls) of gas at rest with a Gaussian pressure pulse."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from .scenes import box
+
+    scene, p, params, search = box.build(dim=dim, n=n_side, boundary="ghost", dtype=dtype)
+    x = np.asarray(p.x)
+    r2 = np.sum((x - 0.5) ** 2, axis=1)
+    p = p._replace(e=jnp.asarray((1 + 0.5 * np.exp(-r2 / 0.02)) / 0.4, p.x.dtype))
+    return scene, p, params, search
+
+
+def _tube(n: int, dtype: str):
+    """The 1D Liu & Liu tube (default scheme) with about n moving particles."""
+    from . import integrate
+    from .scenes import shock_tube as st
+
+    res = max(1, round(n / 400))
+    cfg = st.DEFAULT.replace(resolution=res, dtype=dtype)
+    scene, p, params = st.build(cfg)
+    return scene, p, params, integrate.nb.SortedNeighbours()
+
+
+def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10) -> dict:
+    """Build, compile and time ``steps`` steps of the dim-D benchmark scene (this process)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", dtype == "float64")
+    import jax.numpy as jnp
+
+    from . import integrate
+    from .boundaries import GhostList
+
+    t0 = time.perf_counter()
+    if dim == 1:
+        scene, p, params, search = _tube(n, dtype)
+    else:
+        scene, p, params, search = _pulse_box(dim, max(4, round(n ** (1 / dim))), dtype)
+    carry = integrate.initial_carry(scene, search, p, params, 10.0)
+    jax.block_until_ready(carry)
+    setup = time.perf_counter() - t0
+    fn, compile_s = integrate.compile_chunk(scene, search, chunk, carry, params)
+    inner = lambda c: c.nbrs.nbrs if isinstance(c.nbrs, GhostList) else c.nbrs  # noqa: E731
+    r0 = int(getattr(inner(carry), "rebuilds", 0))
+    n_chunks = max(1, steps // chunk)
+    t1 = time.perf_counter()
+    for _ in range(n_chunks):
+        carry = fn(carry, params)
+        jax.block_until_ready(carry)
+    wall = time.perf_counter() - t1
+    done = n_chunks * chunk
+    idx = inner(carry).idx
+    n_pts = carry.particles.n + (scene.walls.n_ghost if scene.walls and scene.walls.ghost else 0)
+    pairs = int(jnp.sum(idx < n_pts))
+    rebuilds = int(getattr(inner(carry), "rebuilds", done)) - r0 if dim > 1 else done
+    # one rebuild, timed alone (2D/3D: the grid search; 1D: the sort, every step)
+    rebuild_s = _time_rebuild(scene, search, carry)
+    flops = _force_flops(scene, search, carry, params)
+    n_mob = int(jnp.sum(carry.particles.mobile))
+    s_step = wall / done
+    floor = flops / PEAK_FLOPS[dtype] if flops else None
+    return {
+        "dim": dim,
+        "n": n_mob,
+        "dtype": dtype,
+        "slots": list(idx.shape),
+        "pairs": pairs,
+        "setup_s": setup,
+        "compile_s": compile_s,
+        "s_per_step": s_step,
+        "particle_steps_per_s": n_mob / s_step,
+        "pair_interactions_per_s": pairs / s_step,
+        "rebuilds_per_step": rebuilds / done,
+        "rebuild_s": rebuild_s,
+        "flops_per_step": flops,
+        "flops_per_pair": flops / max(pairs, 1) if flops else None,
+        "floor_s": floor,
+        "x_floor": s_step / floor if floor else None,
+        "overflow": bool(carry.overflow),
+        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
+    }
+
+
+def _time_rebuild(scene, search, carry) -> float:
+    import jax
+
+    from . import integrate
+    from . import neighbours as nb
+
+    h = integrate.smoothing_length(scene, carry.particles)
+    if isinstance(search, nb.SortedNeighbours):
+        cut = integrate.cutoff_radius(scene, h)
+        k = carry.nbrs.idx.shape[1]
+        f = jax.jit(lambda x, c: search.with_capacity(x, c, k).idx)
+        args = (carry.particles.x, cut)
+    else:
+        from .boundaries import GhostList
+
+        inner = carry.nbrs.nbrs if isinstance(carry.nbrs, GhostList) else carry.nbrs
+        x = inner.ref
+        rad = inner.ref_radius
+        f = jax.jit(lambda x_, nb_: search.rebuild(x_, nb_, rad).idx)
+        args = (x, inner)
+    jax.block_until_ready(f(*args))
+    t = time.perf_counter()
+    jax.block_until_ready(f(*args))
+    return time.perf_counter() - t
+
+
+class _Frozen:
+    """A search whose ``update`` keeps the list: so a flop count holds the physics only
+    (XLA counts both branches of the rebuild's ``lax.cond``)."""
+
+    def __init__(self, search):
+        self._search = search
+
+    def __getattr__(self, name):
+        return getattr(self._search, name)
+
+    def update(self, x, nbrs, radius=None):
+        return nbrs
+
+
+def _force_flops(scene, search, carry, params) -> float | None:
+    """XLA's flop count of one force evaluation (density, pressure, momentum, energy; the
+    ghost images included, the neighbour search not)."""
+    import jax
+
+    from . import integrate
+
+    frozen = _Frozen(search)
+
+    def once(p, nbrs, prm):
+        f, _ = integrate.forces(scene, frozen, p, nbrs, prm)
+        de, _ = integrate.heating(scene, f, p, p.v, prm)
+        return f.dv, de
+
+    try:
+        cost = jax.jit(once).lower(carry.particles, carry.nbrs, params).compile().cost_analysis()
+    except Exception:  # noqa: BLE001 - a backend without cost analysis: no floor, say so
+        return None
+    if isinstance(cost, list):
+        cost = cost[0]
+    return float(cost.get("flops", 0.0)) or None
+
+
+def _subprocess_point(dim: int, n: int, dtype: str, steps: int, timeout: float) -> dict:
+    cmd = [sys.executable, "-m", "jsph.bench", "--point", str(dim), str(n), dtype, str(steps)]
+    try:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"dim": dim, "n": n, "dtype": dtype, "note": f"over {timeout:.0f} s, stopped"}
+    if r.returncode != 0:
+        tail = (r.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"dim": dim, "n": n, "dtype": dtype, "note": f"failed: {tail[:160]}"}
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def throughput(n_side: int = 46, dtype: str = "float32", steps: int = 30) -> dict:
+    """The 3D step at n_side^3 particles (46^3 = 97 336), in a fresh process."""
+    return _subprocess_point(3, n_side**3, dtype, steps, timeout=3600)
+
+
+SIZES = {1: (1_000, 10_000, 100_000), 2: (1_000, 10_000, 100_000, 1_000_000),
+         3: (1_000, 10_000, 100_000, 1_000_000)}  # fmt: skip
+QUICK_SIZES = {1: (1_000, 10_000), 2: (1_000, 10_000), 3: (1_000, 10_000)}
+
+
+def scaling(sizes=None, dtypes=("float64", "float32"), *, out=None, log=print,
+            timeout: float = 1800, mem_gb: float = 20.0) -> list[dict]:  # fmt: skip
+    """Seconds per step and rates against N for 1D, 2D and 3D; each point a fresh process.
+
+    A dimension stops growing after a point that failed, timed out or used more than
+    ``mem_gb`` / 10 of memory (the next, 10x larger, would not fit).
+    """
+    rows: list[dict] = []
+    for dim, ns in (sizes or SIZES).items():
+        for dtype in dtypes:
+            for n in ns:
+                row = _subprocess_point(dim, n, dtype, 20, timeout)
+                rows.append(row)
+                log(_line({k: row.get(k) for k in SCALING_COLUMNS if k in row}))
+                if out is not None:
+                    write_scaling(out, rows)
+                if "note" in row or row["peak_rss_gb"] * 10 > mem_gb:
+                    if "note" not in row:
+                        row["note"] = (
+                            f"next size not run: 10x this point's {row['peak_rss_gb']:.1f} GB "
+                            f"would pass {mem_gb:.0f} GB"
+                        )
+                    break
+    if out is not None:
+        write_scaling(out, rows)
+    return rows
+
+
+SCALING_COLUMNS = (
+    "dim", "n", "dtype", "pairs", "setup_s", "compile_s", "s_per_step", "particle_steps_per_s",
+    "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair", "floor_s",
+    "x_floor", "peak_rss_gb", "note",
+)  # fmt: skip
+
+
+def write_scaling(out, rows: list[dict]) -> dict:
+    """scaling.csv, scaling.md and scaling.png (s/step against N, with the O(N) line)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "scaling.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, SCALING_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    head = (
+        "| dim | N | dtype | pairs | compile s | s/step | particle-steps/s | pairs/s "
+        "| rebuilds/step | rebuild s | flops/pair | floor s | × floor | peak GB | note |"
+    )
+    lines = [head, "|" + "---|" * 15]
+    keys = ("dim", "n", "dtype", "pairs", "compile_s", "s_per_step", "particle_steps_per_s",
+            "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair",
+            "floor_s", "x_floor", "peak_rss_gb", "note")  # fmt: skip
+    for r in rows:
+        lines.append("| " + " | ".join(_cell(r.get(k)) for k in keys) + " |")
+    (out / "scaling.md").write_text("\n".join(lines) + "\n")
+    files = {"csv": str(out / "scaling.csv"), "md": str(out / "scaling.md")}
+    if any("s_per_step" in r for r in rows):
+        from . import plot
+
+        files["png"] = str(plot.scaling_figure(out, [r for r in rows if "s_per_step" in r]))
+    return files
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def first_result(timeout: float = 600) -> dict:
+    """Wall time of a fresh ``jsph shock-tube`` process, start to finish (figure included)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "jsph", "shock-tube", "--quiet", "--json", "--out", tmp]
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        total = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"jsph shock-tube failed: {r.stderr.strip()[-300:]}")
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    return {"first_result_s": total, "compile_s": res["compile_s"], "wall_s": res["wall_s"]}
+
+
+def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput",
+        "accuracy", "scaling")) -> dict:  # fmt: skip
+    """The whole benchmark (``quick``: a reduced one, under 5 minutes here)."""
+    out = Path(out) if out is not None else Path("experiments/results/bench")
+    t0 = time.perf_counter()
+    summary: dict = {"quick": quick, "out": str(out)}
+    if "first" in parts:
+        summary.update(first_result())
+        log(f"first result of a fresh `jsph shock-tube`: {summary['first_result_s']:.1f} s")
+    if "throughput" in parts:
+        tp = throughput(n_side=22 if quick else 46, steps=20 if quick else 30)
+        summary["throughput_3d"] = tp
+        log("3D step: " + _line({k: tp.get(k) for k in SCALING_COLUMNS if k in tp}))
+    if "accuracy" in parts:
+        rows = accuracy(
+            QUICK_CONFIGS if quick else None,
+            range(3) if quick else range(8),
+            out=out,
+            log=log,
+            budget_s=None if not quick else 60,
+        )
+        summary["accuracy"] = rows
+    if "scaling" in parts:
+        summary["scaling"] = scaling(
+            QUICK_SIZES if quick else None, ("float32",) if quick else ("float64", "float32"),
+            out=out, log=log,
+        )  # fmt: skip
+    summary["total_s"] = time.perf_counter() - t0
+    (out / "bench.json").parent.mkdir(parents=True, exist_ok=True)
+    (out / "bench.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+if __name__ == "__main__":  # a single measured point, for scaling/throughput subprocesses
+    if len(sys.argv) == 6 and sys.argv[1] == "--point":
+        d, n, dt, st = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], int(sys.argv[5])
+        print(json.dumps(measure_step(d, n, dt, steps=st)))
+    else:
+        sys.exit("usage: python -m jsph.bench --point DIM N DTYPE STEPS (see jsph bench)")

@@ -1,0 +1,52 @@
+"""The benchmark's pieces: Pareto front, tables and figures, one measured point, the CLI."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+from test_cli import run_cli
+
+from jsph import bench
+
+
+def test_pareto_front_keeps_only_the_undominated():
+    pts = [(1.0, 5.0), (2.0, 3.0), (2.5, 4.0), (3.0, 1.0), (0.5, 9.0), (4.0, 1.0)]
+    assert sorted(bench.pareto(pts)) == [0, 1, 3, 4]
+
+
+def test_write_accuracy_tables_and_figure(tmp_path):
+    rows = []
+    for cfg, scale in (("a", 1.0), ("b", 0.5)):
+        for k, n in enumerate((400, 800)):
+            rows.append(
+                {"config": cfg, "n": n, "steps": 10 * n, "compile_s": 1.0,
+                 "wall_s": scale * 2**k, **{f"l1_{f}": 0.01 / 2**k for f in bench.FIELDS}}
+            )  # fmt: skip
+    rows.append({"config": "c", "n": 400, "note": "negative e at particle 3"})
+    files = bench.write_accuracy(tmp_path, rows)
+    with open(files["csv"]) as f:
+        got = list(csv.DictReader(f))
+    assert len(got) == 5 and got[-1]["note"].startswith("negative e")
+    md = (tmp_path / "accuracy.md").read_text()
+    # b is faster at the same error: its rows are the front, a's are not
+    assert md.count("| ρ |") == 2
+    assert "| b | 400 |" in md and "stopped: negative e" in md
+    assert (tmp_path / "accuracy.png").stat().st_size > 10_000
+
+
+def test_one_measured_point_is_consistent():
+    """A 2D box step: the rates follow from the step time and the counts, and the measured
+    time is above XLA's flop floor (a floor above it would mean the count is wrong)."""
+    r = bench.measure_step(2, 400, "float64", steps=10)
+    assert r["n"] == 400 and r["pairs"] > 400 * 10 and not r["overflow"]
+    assert r["particle_steps_per_s"] == pytest.approx(r["n"] / r["s_per_step"])
+    assert r["pair_interactions_per_s"] == pytest.approx(r["pairs"] / r["s_per_step"])
+    assert r["flops_per_pair"] > 20 and r["x_floor"] > 1
+    assert r["rebuild_s"] > 0 and r["peak_rss_gb"] > 0
+
+
+def test_bench_cli_refuses_an_unknown_part():
+    r = run_cli("bench", "--parts=first,speed")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "unknown part(s) ['speed']" in r.stderr.strip()
