@@ -405,17 +405,34 @@ def _cell(v) -> str:
     return str(v)
 
 
-def first_result(timeout: float = 600) -> dict:
-    """Wall time of a fresh ``jsph shock-tube`` process, start to finish (figure included)."""
+def _fresh_shock_tube(env: dict, timeout: float) -> tuple[float, dict]:
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "jsph", "shock-tube", "--quiet", "--json", "--out", tmp]
         t0 = time.perf_counter()
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
         total = time.perf_counter() - t0
     if r.returncode != 0:
         raise RuntimeError(f"jsph shock-tube failed: {r.stderr.strip()[-300:]}")
-    res = json.loads(r.stdout.strip().splitlines()[-1])
-    return {"first_result_s": total, "compile_s": res["compile_s"], "wall_s": res["wall_s"]}
+    return total, json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def first_result(timeout: float = 600) -> dict:
+    """Wall time of a fresh ``jsph shock-tube`` process, start to finish (figure included):
+    cold (no compilation cache, as on a fresh machine) and warm (a second process, its
+    compiles read from a disk cache it filled on the first)."""
+    cold_env = {**os.environ, "JSPH_CACHE": "off"}
+    cold, res = _fresh_shock_tube(cold_env, timeout)
+    with tempfile.TemporaryDirectory() as cache:
+        warm_env = {**os.environ, "JSPH_CACHE": "on", "JSPH_CACHE_DIR": cache}
+        _fresh_shock_tube(warm_env, timeout)
+        warm, res_w = _fresh_shock_tube(warm_env, timeout)
+    return {
+        "first_result_s": cold,
+        "first_result_compile_s": res["compile_s"],
+        "first_result_run_s": res["wall_s"],
+        "first_result_warm_s": warm,
+        "first_result_warm_compile_s": res_w["compile_s"],
+    }
 
 
 def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput",
@@ -426,7 +443,10 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
     summary: dict = {"quick": quick, "out": str(out)}
     if "first" in parts:
         summary.update(first_result())
-        log(f"first result of a fresh `jsph shock-tube`: {summary['first_result_s']:.1f} s")
+        log(
+            f"first result of a fresh `jsph shock-tube`: {summary['first_result_s']:.1f} s cold, "
+            f"{summary['first_result_warm_s']:.1f} s with the compilation cache warm"
+        )
     if "throughput" in parts:
         tp = throughput(n_side=22 if quick else 46, steps=20 if quick else 30)
         summary["throughput_3d"] = tp

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -658,9 +659,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def enable_compilation_cache() -> str | None:
+    """Keep compiled executables on disk (``JSPH_CACHE_DIR``, default ~/.cache/jsph/xla), so
+    a second process skips the compiles; ``JSPH_CACHE=off`` turns it off.  Only compiles
+    over 0.5 s are kept.  Returns the directory, or None when off."""
+    if os.environ.get("JSPH_CACHE", "").lower() in ("off", "0", "no"):
+        return None
+    path = os.environ.get("JSPH_CACHE_DIR") or str(Path.home() / ".cache" / "jsph" / "xla")
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    enable_compilation_cache()
     from .exact import RiemannError
     from .integrate import SimulationError
 

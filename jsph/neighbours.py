@@ -24,6 +24,7 @@ so callers must check that flag and reallocate (see ``integrate.rollout``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -83,15 +84,18 @@ class SortedNeighbours:
         return SortedList(idx=idx, did_buffer_overflow=count > capacity, max_count=count)
 
     def with_capacity(self, x: Array, cutoff, capacity: int) -> SortedList:
-        """Build the list with exactly ``capacity`` slots per particle."""
-        return self._build(jnp.asarray(x), cutoff, int(capacity))
+        """Build the list with exactly ``capacity`` slots per particle (host call, jitted:
+        run op by op, the build compiled each primitive on its own, 5 s at start-up)."""
+        return _sorted_build(
+            self, jnp.asarray(x), jnp.asarray(cutoff, jnp.asarray(x).dtype), int(capacity)
+        )
 
     def allocate(self, x: Array, cutoff: float, extra_capacity: int = 0) -> SortedList:
         """Size the buffer for the current positions (host call) and build the list."""
         xs = np.sort(np.asarray(x)[:, 0])
         count = np.searchsorted(xs, xs + cutoff, "right") - np.searchsorted(xs, xs - cutoff)
         capacity = int(np.ceil(count.max() * self.capacity_multiplier)) + extra_capacity
-        return self._build(jnp.asarray(x), cutoff, max(capacity, 1))
+        return self.with_capacity(x, cutoff, max(capacity, 1))
 
     def update(self, x: Array, nbrs: SortedList, cutoff) -> SortedList:
         """Rebuild the list at the same capacity (pure; cutoff may be traced)."""
@@ -100,7 +104,12 @@ class SortedNeighbours:
     def grow(self, x: Array, nbrs: SortedList, cutoff) -> SortedList:
         """Reallocate after an overflow, with room for the largest count seen."""
         need = max(int(nbrs.max_count), nbrs.idx.shape[1] + 1)
-        return self._build(jnp.asarray(x), cutoff, int(np.ceil(need * self.capacity_multiplier)))
+        return self.with_capacity(x, cutoff, int(np.ceil(need * self.capacity_multiplier)))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 3))
+def _sorted_build(search: SortedNeighbours, x, cutoff, capacity: int) -> SortedList:
+    return search._build(x, cutoff, capacity)
 
 
 @jax.tree_util.register_dataclass
@@ -270,11 +279,10 @@ class GridNeighbours:
                 f"search's r_cutoff {self.r_cutoff:g}"
             )
         rad = self._radius(x, radius)
-        _, start, stop = self._runs(x)
-        run_cap = int(np.ceil(int(jnp.max(stop - start)) * self.capacity_multiplier)) + 1
-        probe = self._build(x, rad, rows, 1, run_cap, 0)
+        run_cap = int(np.ceil(int(_grid_max_run(self, x)) * self.capacity_multiplier)) + 1
+        probe = _grid_build(self, x, rad, rows, 1, run_cap)
         cap = int(np.ceil(int(probe.max_count) * self.capacity_multiplier)) + extra_capacity
-        return self._build(x, rad, rows, max(cap, 1), run_cap, 0)
+        return _grid_build(self, x, rad, rows, max(cap, 1), run_cap)
 
     def stale(self, x: Array, nbrs: GridList, radius=None) -> Array:
         """True when a point moved more than half the skin, or a radius outgrew the list's."""
@@ -327,7 +335,19 @@ class GridNeighbours:
         k = nbrs.idx.shape[1]
         cap = int(np.ceil(max(int(nbrs.max_count), k + 1) * self.capacity_multiplier))
         run = int(np.ceil(max(int(nbrs.max_run), nbrs.run_cap) * self.capacity_multiplier)) + 1
-        return self._build(x, self._radius(x, radius), nbrs.idx.shape[0], cap, run, 0)
+        return _grid_build(self, x, self._radius(x, radius), nbrs.idx.shape[0], cap, run)
+
+
+# host-side builds, jitted (op by op, every primitive of a build compiled on its own)
+@functools.partial(jax.jit, static_argnums=(0,))
+def _grid_max_run(search: GridNeighbours, x):
+    _, start, stop = search._runs(x)
+    return jnp.max(stop - start)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 3, 4, 5))
+def _grid_build(search: GridNeighbours, x, rad, rows: int, capacity: int, run_cap: int):
+    return search._build(x, rad, rows, capacity, run_cap, 0)
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,11 @@
+import os
+
 import jax
 import pytest
+
+# the CLI keeps compiled code in a disk cache; the tests' CLI runs compile afresh
+# (test_cli checks the cache on its own folder)
+os.environ.setdefault("JSPH_CACHE", "off")
 
 jax.config.update("jax_enable_x64", True)
 

@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -142,3 +143,19 @@ def test_pipe_shock_tube_rejects_bad_boundary():
     r = run_cli("pipe-shock-tube", "--boundary", "teflon", "--quiet")
     assert r.returncode == 2
     assert "boundary must be one of" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_compilation_cache_serves_a_second_process(tmp_path):
+    """With the disk cache on, a second fresh process reads its compiles from it."""
+    env = {**os.environ, "JSPH_CACHE": "on", "JSPH_CACHE_DIR": str(tmp_path / "xla")}
+    runs = []
+    for _ in range(2):
+        r = subprocess.run(
+            [sys.executable, "-m", "jsph", "shock-tube", "--book", "--json", "--quiet"],
+            capture_output=True, text=True, timeout=600, env=env,
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    assert any((tmp_path / "xla").iterdir())
+    assert runs[1]["compile_s"] < 0.5 * runs[0]["compile_s"]
+    assert runs[1]["l1"] == runs[0]["l1"]
