@@ -34,9 +34,15 @@ def build(
     eta: float = 1.2,
     wall_d: float = 1.0,
     skin: float = 0.5,
+    h_growth: float = 2.0,
     dtype=jnp.float64,
 ):
-    """Scene, Particles, Params and search of the gas box (``boundary`` as in the pipe)."""
+    """Scene, Particles, Params and search of the gas box (``boundary`` as in the pipe).
+
+    ``h_growth``: the search's cut-off is the kernel support of ``h_growth`` times the initial
+    h (room for h to grow where walls leave the density deficient).  It sets the cell size,
+    and with it the cost of a list rebuild (about its cube).
+    """
     if dim not in (2, 3):
         raise ValueError(f"the box is 2D or 3D, got dim={dim}")
     if n < 4:
@@ -77,7 +83,9 @@ def build(
         for a in range(dim)
         for pos, sd in ((0.0, 1), (1.0, -1))
     )
-    r_cut = supp * 2.0  # room for h to grow where walls leave the density deficient
+    if not h_growth >= 1:
+        raise ValueError(f"h_growth must be >= 1, got {h_growth}")
+    r_cut = supp * h_growth
     reach = r_cut + skin_len
     walls = Walls(
         surfaces=surfaces,
