@@ -115,6 +115,7 @@ class Forces(NamedTuple):
     pi: Array  # [R, K] Pi_ab (zeros without viscosity)
     gradh: physics.GradH | None  # own-h kernel gradients (h_mode "gradh" only)
     omega: Array | None  # [N] the grad-h factors Omega_a
+    g_e: Array | None  # [R, K, d] m_b t_ab grad_a W_ab for the energy (blocked forces only)
     cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
     cols_v: Callable  # velocities -> neighbour columns (images reflected)
     m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
@@ -191,6 +192,9 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     include = None
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
+    if blocked(scene):
+        out = _blocked_forces(scene, p, params, h, nbrs.idx, xa, va, cols, m_cols, include)
+        return Forces(*out, cols, cols_v, m_cols), nbrs
     pairs = physics.geometry(xa, cols(h), nbrs.idx, scene.kernel, scene.dim, include)
     nr = nbrs.idx.shape[0]
     rho = p.rho
@@ -247,8 +251,88 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
     return Forces(
-        pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, cols, cols_v, m_cols
-    ), nbrs
+        pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, None,
+        cols, cols_v, m_cols,
+    ), nbrs  # fmt: skip
+
+
+def blocked(scene: Scene) -> bool:
+    """Whether ``forces`` runs in row blocks (``Scene.block_rows``) for this scene: summation
+    density and the pair-mean h, without the switch, conductivity or continuity density."""
+    return (
+        scene.block_rows is not None
+        and scene.density == "summation"
+        and scene.h_mode != "gradh"
+        and not (scene.switch or scene.conductivity)
+    )
+
+
+def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, m_cols,
+                    include):  # fmt: skip
+    """``forces`` over blocks of ``scene.block_rows`` rows (``lax.map``), so that the pair
+    arrays of a block stay in cache instead of [R, K] arrays passing through memory.
+
+    Two passes: the summation density, then pressure, viscosity and momentum, which also
+    keep g_ab = m_b t_ab grad_a W_ab for the energy equation (``heating``).  Same equations
+    as the unblocked path, summed in the same order.
+    """
+    n = p.n
+    nr, k = idx.shape
+    b = min(scene.block_rows, nr)
+    nblk = -(-nr // b)
+    m_pts = xa.shape[0]
+    idx_b = jnp.concatenate([idx, jnp.full((nblk * b - nr, k), m_pts, idx.dtype)])
+    idx_b = idx_b.reshape(nblk, b, k)
+    ids = jnp.minimum(jnp.arange(nblk * b), nr - 1).reshape(nblk, b)
+    hc = cols(h)
+    kern, dim = scene.kernel, scene.dim
+
+    def geo(blk):
+        return physics.geometry(xa, hc, blk[0], kern, dim, include, row_ids=blk[1])
+
+    def density(blk):
+        return physics.summation_density(geo(blk), m_cols, hc, kern, dim)
+
+    rho_rows = jax.lax.map(density, (idx_b, ids)).reshape(-1)[:nr]
+    rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)
+    pres = scene.eos.pressure(rho, p.e)
+    c = scene.eos.sound_speed(rho, p.e)
+    pc, rc, cc = cols(pres), cols(rho), cols(c)
+    walls = scene.walls
+    kind_wall = cols(p.kind == bd.WALL) if walls is not None and walls.lj else None
+
+    def momentum(blk):
+        pairs = geo(blk)
+        t_ab = physics.pressure_term(pairs, pc, rc)
+        mu_max = jnp.zeros(blk[0].shape[0], rho.dtype)
+        if scene.viscosity:
+            pi, mu = physics.viscosity(pairs, va, rc, cc, params)
+            t_ab = t_ab + pi
+            mu_max = jnp.max(mu, axis=1)
+        acc = physics.momentum_rate(pairs, m_cols, t_ab)
+        if kind_wall is not None:
+            wall_pair = pairs.listed & physics.gather(kind_wall, pairs.j)
+            acc = acc + bd.lj_acceleration(
+                pairs.dx, pairs.r, wall_pair, params.wall_d, params.wall_r0, walls.n1, walls.n2
+            )
+        t_e = t_ab
+        if scene.energy_form == "own":
+            t_e = physics.own_pressure_term(pairs, t_ab, pc, rc)
+        g = (physics.gather(m_cols, pairs.j) * jnp.where(pairs.mask, t_e, 0.0))[..., None]
+        return acc, mu_max, g * pairs.dw
+
+    acc, mu_max, g_e = jax.lax.map(momentum, (idx_b, ids))
+    acc = acc.reshape(-1, acc.shape[-1])[:nr]
+    mu_max = mu_max.reshape(-1)[:nr]
+    g_e = g_e.reshape(-1, k, g_e.shape[-1])[:nr]
+    listed = idx < m_pts
+    mask = listed if include is None else listed & physics.gather(include, idx)
+    lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
+    dv = jnp.where(p.mobile[:, None], _pad(acc, n), 0.0)
+    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
+                      params.beta)  # fmt: skip
+    dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
+    return (lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, g_e)
 
 
 def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> tuple[Array, Array]:
@@ -257,7 +341,11 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
     evolves = _evolves(scene, p)
     de = jnp.zeros_like(f.rho)
     if scene.energy:
-        if f.gradh is not None:  # its energy equation is the own-pressure form
+        if f.g_e is not None:  # blocked forces: de_a = 1/2 sum_b g_ab . v_ab
+            vc = f.cols_v(v)
+            vab = physics.rows(vc, f.pairs)[:, None, :] - physics.gather(vc, f.pairs.j)
+            de = 0.5 * jnp.sum(jnp.where(f.pairs.mask, jnp.sum(f.g_e * vab, axis=-1), 0), 1)
+        elif f.gradh is not None:  # its energy equation is the own-pressure form
             de = physics.grad_h_energy_rate(
                 f.pairs,
                 f.gradh,

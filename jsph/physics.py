@@ -50,10 +50,13 @@ class Pairs(NamedTuple):
     h: Array  # [N, K]      h_ab = (h_a + h_b) / 2
     w: Array  # [N, K]      W(r_ab, h_ab), 0 on empty slots
     dw: Array  # [N, K, d]  grad_a W_ab, 0 on empty slots
+    row_ids: Array | None = None  # [R] the rows' columns (None: the first R columns)
 
 
 def rows(a: Array, pairs: Pairs) -> Array:
     """The row particles' part of a column array."""
+    if pairs.row_ids is not None:  # a block of rows (see ``integrate``'s blocked forces)
+        return jnp.take(a, pairs.row_ids, axis=0, mode="clip")
     return a[: pairs.j.shape[0]]
 
 
@@ -69,24 +72,32 @@ def _sum(q: Array, mask: Array) -> Array:
 
 
 def geometry(
-    x: Array, h: Array, idx: Array, kernel: Kernel, dim: int, include: Array | None = None
+    x: Array,
+    h: Array,
+    idx: Array,
+    kernel: Kernel,
+    dim: int,
+    include: Array | None = None,
+    row_ids: Array | None = None,
 ) -> Pairs:
     """r_ab, W_ab and grad_a W_ab for every listed pair (h_ab is the pair mean).
 
-    ``include`` (per column, optional) marks the points that take part in the SPH sums.
+    ``include`` (per column, optional) marks the points that take part in the SPH sums;
+    ``row_ids`` (optional) names the rows' columns when ``idx`` holds a block of rows.
     """
-    n, nr = x.shape[0], idx.shape[0]
+    n = x.shape[0]
     listed = idx < n
     mask = listed if include is None else listed & gather(include, idx)
-    dx = x[:nr, None, :] - gather(x, idx)
+    probe = Pairs(idx, mask, listed, None, None, None, None, None, row_ids)
+    dx = rows(x, probe)[:, None, :] - gather(x, idx)
     r2 = jnp.sum(dx * dx, axis=-1)
     r = jnp.sqrt(jnp.where(listed, r2, 1.0))  # safe sqrt: no NaN gradient on empty slots
-    hab = 0.5 * (h[:nr, None] + gather(h, idx))
+    hab = 0.5 * (rows(h, probe)[:, None] + gather(h, idx))
     hab = jnp.where(mask, hab, 1.0)
     w = jnp.where(mask, kernel.w(r, hab, dim), 0.0)
     dwdr = jnp.where(mask, kernel.dw_dr(r, hab, dim), 0.0)
     dw = (dwdr / r)[..., None] * dx
-    return Pairs(j=idx, mask=mask, listed=listed, dx=dx, r=r, h=hab, w=w, dw=dw)
+    return Pairs(j=idx, mask=mask, listed=listed, dx=dx, r=r, h=hab, w=w, dw=dw, row_ids=row_ids)
 
 
 def summation_density(pairs: Pairs, m: Array, h: Array, kernel: Kernel, dim: int) -> Array:

@@ -41,6 +41,8 @@ class Scene:
     dt : a fixed time step, or None for the CFL rule.
     cfl : Courant number of the CFL rule.
     walls : wall surfaces and treatments (``jsph.boundaries.Walls``), or None.
+    block_rows : evaluate the pair sums in blocks of this many rows (``integrate.blocked``
+        says which scenes can), or None for whole [R, K] arrays.
     """
 
     dim: int = 1
@@ -58,6 +60,7 @@ class Scene:
     dt: float | None = None
     cfl: float = 0.3
     walls: Walls | None = None
+    block_rows: int | None = None
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):
@@ -74,5 +77,7 @@ class Scene:
             raise ValueError(f"cfl must be in (0, 1], got cfl={self.cfl}")
         if self.h_max is not None and not self.h_max > 0:
             raise ValueError(f"h_max must be positive, got h_max={self.h_max}")
+        if self.block_rows is not None and not self.block_rows >= 1:
+            raise ValueError(f"block_rows must be a positive count, got {self.block_rows}")
         if not self.eta > 0:
             raise ValueError(f"eta must be positive, got eta={self.eta}")
