@@ -12,9 +12,7 @@ from jsph import integrate
 from jsph.scenes import box
 
 
-@pytest.mark.parametrize(
-    "boundary, energy_form", [("ghost", "own"), ("lj+dynamic", "symmetric")]
-)
+@pytest.mark.parametrize("boundary, energy_form", [("ghost", "own"), ("lj+dynamic", "symmetric")])
 def test_blocked_forces_match_whole_arrays(boundary, energy_form):
     scene, p, params, search = box.build(dim=2, n=12, boundary=boundary)
     x = np.asarray(p.x)
