@@ -247,13 +247,20 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         acc = acc + bd.lj_acceleration(
             pairs.dx, pairs.r, wall_pair, params.wall_d, params.wall_r0, walls.n1, walls.n2
         )
-    dv = jnp.where(p.mobile[:, None], _pad(acc, n), 0.0)
+    dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
     return Forces(
         pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, None,
         cols, cols_v, m_cols,
     ), nbrs  # fmt: skip
+
+
+def _gravity(scene: Scene, dtype):
+    """The body force per unit mass (zeros without gravity)."""
+    if scene.gravity is None:
+        return jnp.zeros(scene.dim, dtype)
+    return jnp.asarray(scene.gravity, dtype)
 
 
 def blocked(scene: Scene) -> bool:
@@ -328,7 +335,7 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
     listed = idx < m_pts
     mask = listed if include is None else listed & physics.gather(include, idx)
     lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
-    dv = jnp.where(p.mobile[:, None], _pad(acc, n), 0.0)
+    dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
                       params.beta)  # fmt: skip
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit

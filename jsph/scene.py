@@ -61,6 +61,7 @@ class Scene:
     cfl: float = 0.3
     walls: Walls | None = None
     block_rows: int | None = None
+    gravity: tuple[float, ...] | None = None  # body force per unit mass, one per axis
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):
@@ -77,6 +78,8 @@ class Scene:
             raise ValueError(f"cfl must be in (0, 1], got cfl={self.cfl}")
         if self.h_max is not None and not self.h_max > 0:
             raise ValueError(f"h_max must be positive, got h_max={self.h_max}")
+        if self.gravity is not None and len(self.gravity) != self.dim:
+            raise ValueError(f"gravity needs {self.dim} components, got {self.gravity}")
         if self.block_rows is not None and not self.block_rows >= 1:
             raise ValueError(f"block_rows must be a positive count, got {self.block_rows}")
         if not self.eta > 0:
