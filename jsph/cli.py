@@ -554,6 +554,34 @@ def cmd_blast_waves(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_hydrostatic(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    from .scenes import tank
+
+    cfg = tank.Tank(
+        n=args.n, t_end=args.t_end, alpha=args.alpha, dtype="float32" if args.float32 else "float64"
+    )
+    cfg.validate()
+    bar = Progress(not args.quiet, "hydrostatic")
+    try:
+        res = tank.run(cfg, progress=bar)
+    finally:
+        bar.close()
+    print(
+        f"hydrostatic tank, 2D: {res['n_particles']} particles, {res['steps']} steps to "
+        f"t = {cfg.t_end:g} s ({cfg.t_end * cfg.c0 / cfg.height:.0f} sound crossings); "
+        f"{res['s_per_step'] * 1e3:.2f} ms/step; leaked {res['leaked']}"
+    )
+    print("| t (s) | mean abs(p - rho0 g (H - y)) / (rho0 g H), interior | kinetic energy (J) |")
+    print("|---|---|---|")
+    for row in res["rows"]:
+        print(f"| {row['t']:.3f} | {100 * row['p_err']:.2f} % | {row['kinetic']:.3g} |")
+    _print_files_and_json(args, res)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -630,6 +658,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-reference", action="store_true", help="no L1 (no reference needed)")
     _add_run_options(p)
     p.set_defaults(func=cmd_blast_waves)
+    p = sub.add_parser("hydrostatic", help="water at rest in a 2D tank against rho0 g (H - y)")
+    p.add_argument("--n", type=int, default=20, help="particles across the tank (20)")
+    p.add_argument("--t-end", type=float, default=0.5, help="end time in s (0.5)")
+    p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_hydrostatic)
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
     p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
     p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")

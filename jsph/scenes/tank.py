@@ -1,4 +1,4 @@
-"""WIP (issue #8): water at rest in a tank, 2D, against p = rho0 g (H - y).
+"""Water at rest in a tank, 2D, against p = rho0 g (H - y) (issue #8, first part).
 
 Water (Cole's EOS, eq. 13, c0 = ``c_factor`` sqrt(2 g H)) fills [0, W] x [0, H] on a square
 lattice; ghost walls at x = 0, x = W and y = 0, the top is free.  Continuity density
@@ -41,12 +41,25 @@ class Tank:
     eta: float = 1.2
     dtype: str = "float64"
 
+    def validate(self) -> None:
+        if self.n < 4:
+            raise ValueError(f"need at least 4 particles across, got n={self.n}")
+        for name in ("width", "height", "g", "rho0", "c_factor", "t_end", "eta"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {name}={getattr(self, name)}")
+        if self.alpha < 0:
+            raise ValueError(f"alpha must be >= 0, got alpha={self.alpha}")
+        if self.frames < 2:
+            raise ValueError(f"frames must be >= 2, got {self.frames}")
+
     @property
     def c0(self) -> float:
         return self.c_factor * float(np.sqrt(2 * self.g * self.height))
 
 
 def build(cfg: Tank):
+    """Scene, particles, params and search of the tank."""
+    cfg.validate()
     dtype = jnp.dtype(cfg.dtype)
     s = cfg.width / cfg.n
     ny = int(round(cfg.height / s))
@@ -118,7 +131,7 @@ def run(cfg: Tank = Tank(), *, progress=None) -> dict:
         frame_dt=cfg.t_end / (cfg.frames - 1),
     )
     rows = []
-    for fr in res.frames:
+    for fr in res.frames:  # pressure error and kinetic energy of every frame
         ke = float(0.5 * np.sum(fr["m"] * np.sum(fr["v"] ** 2, 1)))
         rows.append({"t": fr["t"], "p_err": pressure_error(cfg, fr), "kinetic": ke})
     return {
@@ -128,6 +141,7 @@ def run(cfg: Tank = Tank(), *, progress=None) -> dict:
         "s_per_step": res.wall_s / max(res.steps, 1),
         "leaked": res.leaked,
         "rows": rows,
+        "pressure_error": max(r["p_err"] for r in rows[1:]),
         "config": dataclasses.asdict(cfg),
         "total_s": time.perf_counter() - t0,
         "final": res.frames[-1],
