@@ -38,6 +38,7 @@ __all__ = [
     "Pipe",
     "Walls",
     "GhostList",
+    "sized_for",
     "lj_acceleration",
     "beyond",
     "outside",
@@ -151,6 +152,18 @@ class Walls:
         return out
 
     @property
+    def far(self) -> float:
+        """Where empty image slots are parked: a fixed point beyond every surface (fixed, so
+        that a parked slot never counts as moved and triggers a list rebuild)."""
+        size = 1.0
+        for surf in self.surfaces:
+            if isinstance(surf, Plane):
+                size = max(size, abs(surf.position))
+            else:
+                size = max(size, max(abs(c) for c in surf.center) + surf.radius)
+        return 1e3 + 10.0 * size
+
+    @property
     def n_ghost(self) -> int:
         return sum(self.capacities) if self.ghost else 0
 
@@ -199,6 +212,20 @@ def near_surfaces(walls: Walls, combo, x, kind, reach: float):
     return near
 
 
+def sized_for(walls: Walls, x, kind=None, factor: float = 1.5, extra: int = 16) -> Walls:
+    """``walls`` with image slots per type sized for the layout ``x`` (host): ``factor``
+    times the sources each type has there, plus ``extra``, at most one per particle.  For
+    flows that stay near their initial layout; a flow that carries many more particles to
+    a wall needs larger capacities (a run then stops with a message naming them)."""
+    x = jnp.asarray(x)
+    kind = jnp.zeros(x.shape[0], jnp.int32) if kind is None else jnp.asarray(kind)
+    caps = []
+    for combo in walls.image_types:
+        count = int(jnp.sum(near_surfaces(walls, combo, x, kind, walls.ghost_reach)))
+        caps.append(min(int(factor * count) + extra, x.shape[0]))
+    return dataclasses.replace(walls, ghost_capacity=tuple(caps))
+
+
 def select_sources(walls: Walls, x: Array, kind: Array, reach: float) -> tuple[Array, Array]:
     """Image sources: fluid particles within ``reach`` of every surface of an image type."""
     n = x.shape[0]
@@ -225,8 +252,7 @@ def images(walls: Walls, x: Array, v: Array, src: Array) -> tuple[Array, Array]:
         out_v.append(gv)
     gx, gv = jnp.concatenate(out_x), jnp.concatenate(out_v)
     empty = (src >= n)[:, None]
-    far = jnp.max(jnp.abs(x)) * 4 + 1e3  # beyond every search radius
-    return jnp.where(empty, far, gx), jnp.where(empty, 0.0, gv)
+    return jnp.where(empty, jnp.asarray(walls.far, x.dtype), gx), jnp.where(empty, 0.0, gv)
 
 
 def image_mass(walls: Walls, x: Array, m: Array, src: Array) -> Array:

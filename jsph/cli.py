@@ -37,6 +37,16 @@ def _floats(n: int | None = None):
     return parse
 
 
+def _ints(text: str) -> tuple[int, ...]:
+    """Comma-separated integers, e.g. ``20,40``."""
+    try:
+        return tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got {text!r}"
+        ) from None
+
+
 def _h(text: str):
     if text == "adaptive":
         return "adaptive"
@@ -404,6 +414,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .scenefile import load
 
     cfg, output = load(args.file)
+    from .scenes import dam_break, tank
+
+    if isinstance(cfg, (tank.Tank, dam_break.DamBreak)):
+        args.out = args.out or output.get("out")
+        run = cmd_hydrostatic if isinstance(cfg, tank.Tank) else cmd_dam_break
+        return run(args, cfg=cfg)
     ns = build_parser().parse_args(["shock-tube"])
     ns.out = args.out or output.get("out")
     ns.json, ns.quiet, ns.float32 = args.json, args.quiet, cfg.dtype == "float32"
@@ -475,6 +491,23 @@ def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
     return 0
 
 
+def _precision(args: argparse.Namespace) -> str:
+    """Set JAX's precision from ``--float32`` (float64 by default); the dtype's name."""
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    return "float32" if args.float32 else "float64"
+
+
+def _with_progress(args: argparse.Namespace, label: str, fn):
+    """``fn(progress)`` with a progress bar (unless ``--quiet``), closed however it ends."""
+    bar = Progress(not args.quiet, label)
+    try:
+        return fn(bar)
+    finally:
+        bar.close()
+
+
 def _print_files_and_json(args: argparse.Namespace, res: dict) -> None:
     for kind, path in res.get("files", {}).items():
         print(f"wrote {kind}: {path}")
@@ -483,9 +516,7 @@ def _print_files_and_json(args: argparse.Namespace, res: dict) -> None:
 
 
 def cmd_sedov(args: argparse.Namespace) -> int:
-    import jax
-
-    jax.config.update("jax_enable_x64", not args.float32)
+    dtype = _precision(args)
     from .scenes import sedov
 
     cfg = sedov.Sedov(
@@ -494,14 +525,12 @@ def cmd_sedov(args: argparse.Namespace) -> int:
         gamma=args.gamma,
         t_end=args.t_end,
         h_cap=args.h_cap,
-        dtype="float32" if args.float32 else "float64",
+        dtype=dtype,
     )
     cfg.validate()
-    bar = Progress(not args.quiet, f"sedov {cfg.dim}D")
-    try:
-        res = sedov.run(cfg, out=args.out, progress=bar)
-    finally:
-        bar.close()
+    res = _with_progress(
+        args, f"sedov {cfg.dim}D", lambda bar: sedov.run(cfg, out=args.out, progress=bar)
+    )
     print(
         f"Sedov-Taylor blast, {cfg.dim}D: {res['n_particles']} particles, {res['steps']} steps; "
         f"compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s; leaked {res['leaked']}; "
@@ -519,9 +548,7 @@ def cmd_sedov(args: argparse.Namespace) -> int:
 
 
 def cmd_blast_waves(args: argparse.Namespace) -> int:
-    import jax
-
-    jax.config.update("jax_enable_x64", not args.float32)
+    dtype = _precision(args)
     from .scenes import blast_waves as bw
 
     cfg = bw.BlastWaves(
@@ -529,17 +556,15 @@ def cmd_blast_waves(args: argparse.Namespace) -> int:
         t_end=args.t_end,
         energy_form=args.energy_form,
         switch=args.switch,
-        dtype="float32" if args.float32 else "float64",
+        dtype=dtype,
     )
     cfg.validate()
     if not args.no_reference and args.reference is None and abs(cfg.t_end - 0.038) > 1e-12:
         raise CliError("the stored reference is at t = 0.038; use --no-reference at other times")
     ref = None if args.no_reference else bw.read_reference(args.reference or bw.REFERENCE)
-    bar = Progress(not args.quiet, "blast-waves")
-    try:
-        res = bw.run(cfg, out=args.out, progress=bar, reference=ref)
-    finally:
-        bar.close()
+    res = _with_progress(
+        args, "blast-waves", lambda bar: bw.run(cfg, out=args.out, progress=bar, reference=ref)
+    )
     print(
         f"Woodward-Colella blast waves: {cfg.n} particles, {res['steps']} steps to "
         f"t = {res['t_end']:.4g}; compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s; "
@@ -554,30 +579,109 @@ def cmd_blast_waves(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_hydrostatic(args: argparse.Namespace) -> int:
-    import jax
-
-    jax.config.update("jax_enable_x64", not args.float32)
+def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision_of(cfg)
     from .scenes import tank
 
-    cfg = tank.Tank(
-        n=args.n, t_end=args.t_end, alpha=args.alpha, dtype="float32" if args.float32 else "float64"
-    )
+    if cfg is None:
+        cfg = tank.Tank(n=args.n, t_end=args.t_end, alpha=args.alpha, dim=args.dim, dtype=dtype)
     cfg.validate()
-    bar = Progress(not args.quiet, "hydrostatic")
-    try:
-        res = tank.run(cfg, progress=bar)
-    finally:
-        bar.close()
+    res = _with_progress(args, "hydrostatic", lambda bar: tank.run(cfg, out=args.out, progress=bar))
     print(
-        f"hydrostatic tank, 2D: {res['n_particles']} particles, {res['steps']} steps to "
-        f"t = {cfg.t_end:g} s ({cfg.t_end * cfg.c0 / cfg.height:.0f} sound crossings); "
-        f"{res['s_per_step'] * 1e3:.2f} ms/step; leaked {res['leaked']}"
+        f"hydrostatic tank, {cfg.dim}D: {res['n_particles']} particles, {res['steps']} steps to "
+        f"t = {cfg.t_end:g} s ({res['sound_crossings']:.0f} sound crossings); "
+        f"{res['s_per_step'] * 1e3:.2f} ms/step ({res['particle_steps_per_s']:.3g} "
+        f"particle-steps/s); leaked {res['leaked']}"
     )
     print("| t (s) | mean abs(p - rho0 g (H - y)) / (rho0 g H), interior | kinetic energy (J) |")
     print("|---|---|---|")
     for row in res["rows"]:
         print(f"| {row['t']:.3f} | {100 * row['p_err']:.2f} % | {row['kinetic']:.3g} |")
+    print(
+        f"largest after t = 0: {100 * res['pressure_error']:.2f} %; of the state averaged over "
+        f"the second half (the column rings at period 4 H / c0): "
+        f"{100 * res['pressure_error_time_mean']:.2f} %"
+    )
+    _print_files_and_json(args, res)
+    return 0
+
+
+def _precision_of(cfg) -> str:
+    """Set JAX's precision from a configuration's ``dtype``."""
+    import jax
+
+    jax.config.update("jax_enable_x64", cfg.dtype == "float64")
+    return cfg.dtype
+
+
+def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
+    from .scenes import dam_break as db
+
+    if cfg is None:
+        ns = tuple(args.n) if args.n else (20,)
+        cfg = db.DamBreak(
+            n=ns[0],
+            t_end_T=args.t_end_T,
+            tank_length=args.tank_length,
+            alpha=args.alpha,
+            dtype=_precision(args),
+        )
+    else:
+        _precision_of(cfg)
+        ns = (cfg.n,)
+    if any(n < 4 for n in ns):
+        raise CliError(f"--n: need at least 4 particles across the column, got {list(ns)}")
+    cfg.validate()
+    res = _with_progress(
+        args, "dam-break", lambda bar: db.study(cfg, ns, out=args.out, progress=bar)
+    )
+    for r in res["runs"]:
+        print(
+            f"dam break, {r['n']} particles across a ({r['n_particles']}): {r['steps']} steps to "
+            f"T = {cfg.t_end_T:g}; {r['s_per_step'] * 1e3:.2f} ms/step "
+            f"({r['particle_steps_per_s']:.3g} particle-steps/s); leaked {r['leaked']}"
+        )
+    print("mean (max) |Z_SPH - Z_experiment| at the experiments' times:")
+    print(res["table"])
+    for kind, path in res.get("files", {}).items():
+        print(f"wrote {kind}: {path}")
+    if args.json:
+        last = res["runs"][-1]
+        summary = {
+            "n_particles": last["n_particles"],
+            "leaked": sum(r["leaked"] for r in res["runs"]),
+            "s_per_step": last["s_per_step"],
+            "front_error": last["front_error"],
+            "runs": [{k: v for k, v in r.items() if k != "final"} for r in res["runs"]],
+            "files": res.get("files", {}),
+        }
+        print(json.dumps(summary))
+    return 0
+
+
+def cmd_layers(args: argparse.Namespace) -> int:
+    dtype = _precision(args)
+    from .scenes import layers
+
+    cfg = layers.Layers(
+        n=args.n, rho_gas=args.rho_gas, t_end=args.t_end, alpha=args.alpha, dtype=dtype,
+        penalty=args.penalty,
+    )  # fmt: skip
+    cfg.validate()
+    res = _with_progress(args, "layers", lambda bar: layers.run(cfg, out=args.out, progress=bar))
+    print(
+        f"water under gas ({cfg.rho_water:g} : {cfg.rho_gas:g}) at rest: {res['n_water']} + "
+        f"{res['n_gas']} particles, {res['steps']} steps to t = {cfg.t_end:g} s; "
+        f"{res['s_per_step'] * 1e3:.2f} ms/step ({res['particle_steps_per_s']:.3g} "
+        f"particle-steps/s); leaked {res['leaked']}, interpenetrated {res['interpenetrated']}"
+    )
+    print("| t (s) | interpenetrated | interface height (m) | water pressure error | KE (J) |")
+    print("|---|---|---|---|---|")
+    for r in res["rows"]:
+        print(
+            f"| {r['t']:.3f} | {r['interpenetrated']} | {r['interface']:.4f} | "
+            f"{100 * r['p_err']:.2f} % | {r['kinetic']:.3g} |"
+        )
     _print_files_and_json(args, res)
     return 0
 
@@ -658,12 +762,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-reference", action="store_true", help="no L1 (no reference needed)")
     _add_run_options(p)
     p.set_defaults(func=cmd_blast_waves)
-    p = sub.add_parser("hydrostatic", help="water at rest in a 2D tank against rho0 g (H - y)")
+    p = sub.add_parser("hydrostatic", help="water at rest in a tank against rho0 g (H - y)")
     p.add_argument("--n", type=int, default=20, help="particles across the tank (20)")
     p.add_argument("--t-end", type=float, default=0.5, help="end time in s (0.5)")
     p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
+    p.add_argument("--dim", type=int, default=2, help="2 or 3 (3: a cubic tank)")
     _add_run_options(p)
     p.set_defaults(func=cmd_hydrostatic)
+    p = sub.add_parser("dam-break", help="2D dam break against Martin & Moyce, Koshizuka & Oka")
+    p.add_argument("--n", type=_ints, help="particles across the column, e.g. 20 or 20,40 (20)")
+    p.add_argument("--t-end-T", type=float, default=3.0, help="end in T = t sqrt(2g/a) (3)")
+    p.add_argument("--tank-length", type=float, default=5.0, help="tank length / a (5)")
+    p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_dam_break)
+    p = sub.add_parser("layers", help="water under a gas at rest in a closed box (two phases)")
+    p.add_argument("--n", type=int, default=20, help="particles across the box (20)")
+    p.add_argument("--rho-gas", type=float, default=5.0, help="gas density; water is 1000 (5)")
+    p.add_argument("--t-end", type=float, default=1.0, help="end time in s (1)")
+    p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
+    p.add_argument("--penalty", type=float, help="penalty force D between the phases (off)")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_layers)
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
     p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
     p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")

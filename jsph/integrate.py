@@ -23,6 +23,7 @@ from jax import Array
 from . import boundaries as bd
 from . import neighbours as nb
 from . import physics
+from .eos import Phases
 from .scene import Scene
 from .state import Params, Particles
 
@@ -119,6 +120,8 @@ class Forces(NamedTuple):
     cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
     cols_v: Callable  # velocities -> neighbour columns (images reflected)
     m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
+    p_cols: Array  # pressures of the neighbour columns (images: hydrostatic, see below)
+    rho_cols: Array  # densities of the neighbour columns
 
 
 def n_rows(scene: Scene, p: Particles) -> int:
@@ -180,6 +183,36 @@ def _pad(a: Array, n: int) -> Array:
     return jnp.concatenate([a, jnp.zeros((n - a.shape[0],) + a.shape[1:], a.dtype)])
 
 
+def eos_of(scene: Scene, phase: Array | None):
+    """The scene's EOS, with the particles' phases bound when it has several."""
+    if isinstance(scene.eos, Phases):
+        if phase is None:
+            raise ValueError("a scene of several phases needs particles with a phase field")
+        return scene.eos.bind(phase)
+    return scene.eos
+
+
+def state_columns(scene: Scene, p: Particles, cols, xa: Array, pres: Array, rho: Array):
+    """Pressure and density of the neighbour columns.
+
+    A ghost image copies its source's fields; under gravity its pressure is made
+    hydrostatic instead, p_img = p_src + rho_src g . (x_img - x_src).  A plain copy would
+    set dp/dn = 0 at the wall, so the fluid beside a floor would lack the pressure gradient
+    that holds it up.  The image keeps its source's density, hence its volume m / rho: in a
+    gas under a background pressure p_b, a mirror image whose volume differed by 5e-4 from
+    its source's pushed the top layer down at half of g (measured; p_b / rho times the
+    volume difference, over h).
+    """
+    pc, rc = cols(pres), cols(rho)
+    walls = scene.walls
+    if scene.gravity is None or walls is None or not walls.ghost or xa.shape[0] == p.n:
+        return pc, rc
+    n = p.n
+    g = _gravity(scene, xa.dtype)
+    lift = jnp.sum((xa[n:] - cols(p.x)[n:]) * g, axis=-1)
+    return jnp.concatenate([pc[:n], pc[n:] + rc[n:] * lift]), rc
+
+
 def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Forces, Any]:
     """Density (summation form), pressure and acceleration at the state ``p``.
 
@@ -194,7 +227,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         include = cols(p.kind == bd.FLUID)
     if blocked(scene):
         out = _blocked_forces(scene, p, params, h, nbrs.idx, xa, va, cols, m_cols, include)
-        return Forces(*out, cols, cols_v, m_cols), nbrs
+        return Forces(*out[:-2], cols, cols_v, m_cols, *out[-2:]), nbrs
     pairs = physics.geometry(xa, cols(h), nbrs.idx, scene.kernel, scene.dim, include)
     nr = nbrs.idx.shape[0]
     rho = p.rho
@@ -220,15 +253,18 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
             physics.summation_density(pairs, m_cols, cols(h), scene.kernel, scene.dim), n
         )
         rho = jnp.where(_evolves(scene, p), rho_sum, p.rho)
-    pres = scene.eos.pressure(rho, p.e)
-    c = scene.eos.sound_speed(rho, p.e)
-    t_ab = physics.pressure_term(pairs, cols(pres), cols(rho))
+    eos = eos_of(scene, p.phase)
+    pres = eos.pressure(rho, p.e)
+    pc, rc = state_columns(scene, p, cols, xa, pres, rho)
+    c = eos.sound_speed(rho, p.e)
+    phases = isinstance(scene.eos, Phases)
+    t_ab = jnp.zeros_like(pairs.r) if phases else physics.pressure_term(pairs, pc, rc)
     mu_max = jnp.zeros(nr, rho.dtype)
     alpha, dav = params.alpha, None
     pi = jnp.zeros_like(t_ab)
     if scene.viscosity:
         av = cols(p.av) if scene.switch else None
-        pi, mu = physics.viscosity(pairs, va, cols(rho), cols(c), params, av=av)
+        pi, mu = physics.viscosity(pairs, va, rc, cols(c), params, av=av)
         t_ab = t_ab + pi
         mu_max = jnp.max(mu, axis=1)
         if scene.switch:
@@ -237,22 +273,32 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
             rate = physics.switch_rate(p.av[:nr], div_v, h[:nr], c[:nr], params)
             dav = jnp.where(p.mobile, _pad(rate, n), 0.0)
     if gh is not None:
-        acc = physics.grad_h_momentum_rate(
-            pairs, gh, m_cols, cols(pres), cols(rho), cols(omega), pi
-        )
+        acc = physics.grad_h_momentum_rate(pairs, gh, m_cols, pc, rc, cols(omega), pi)
     else:
-        acc = physics.momentum_rate(pairs, m_cols, t_ab)
+        acc = physics.momentum_rate(pairs, m_cols, t_ab)  # with phases: viscosity only
+    if phases:
+        acc = acc + physics.interface_pressure_rate(pairs, m_cols, rc, pc)
+    if scene.penalty:
+        n1, n2 = scene.penalty_n
+        acc = acc + physics.penalty_acceleration(
+            pairs, m_cols, cols(p.phase), params.phase_d, params.phase_r0, n1, n2
+        )
+    if scene.laminar:
+        acc = acc + physics.laminar_viscosity(pairs, m_cols, rc, va, params.nu)
     if walls is not None and walls.lj:
         wall_pair = pairs.listed & physics.gather(cols(p.kind == bd.WALL), pairs.j)
         acc = acc + bd.lj_acceleration(
             pairs.dx, pairs.r, wall_pair, params.wall_d, params.wall_r0, walls.n1, walls.n2
         )
     dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
-    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
+    c_dt = c
+    if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
+        c_dt = jnp.maximum(c, jnp.sqrt(jnp.maximum(pres, 0.0) / rho))
+    limit = _dt_limit(scene, h[:nr], c_dt[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
     return Forces(
         pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, None,
-        cols, cols_v, m_cols,
+        cols, cols_v, m_cols, pc, rc,
     ), nbrs  # fmt: skip
 
 
@@ -270,7 +316,7 @@ def blocked(scene: Scene) -> bool:
         scene.block_rows is not None
         and scene.density == "summation"
         and scene.h_mode != "gradh"
-        and not (scene.switch or scene.conductivity)
+        and not (scene.switch or scene.conductivity or scene.laminar)
     )
 
 
@@ -302,9 +348,11 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
 
     rho_rows = jax.lax.map(density, (idx_b, ids)).reshape(-1)[:nr]
     rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)
-    pres = scene.eos.pressure(rho, p.e)
-    c = scene.eos.sound_speed(rho, p.e)
-    pc, rc, cc = cols(pres), cols(rho), cols(c)
+    eos = eos_of(scene, p.phase)
+    pres = eos.pressure(rho, p.e)
+    c = eos.sound_speed(rho, p.e)
+    pc, rc = state_columns(scene, p, cols, xa, pres, rho)
+    cc = cols(c)
     walls = scene.walls
     kind_wall = cols(p.kind == bd.WALL) if walls is not None and walls.lj else None
 
@@ -339,7 +387,7 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
                       params.beta)  # fmt: skip
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
-    return (lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, g_e)
+    return (lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, g_e, pc, rc)
 
 
 def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> tuple[Array, Array]:
@@ -357,8 +405,8 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
                 f.pairs,
                 f.gradh,
                 f.m_cols,
-                f.cols(f.pressure),
-                f.cols(f.rho),
+                f.p_cols,
+                f.rho_cols,
                 f.cols(f.omega),
                 f.pi,
                 f.cols_v(v),
@@ -366,17 +414,30 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
         else:
             t_e = f.t_ab
             if scene.energy_form == "own":
-                t_e = physics.own_pressure_term(f.pairs, f.t_ab, f.cols(f.pressure), f.cols(f.rho))
+                t_e = physics.own_pressure_term(f.pairs, f.t_ab, f.p_cols, f.rho_cols)
             de = physics.energy_rate(f.pairs, f.m_cols, t_e, f.cols_v(v))
         if scene.conductivity:
             de = de + physics.conductivity_rate(
-                f.pairs, f.m_cols, f.cols(p.e), f.cols(f.pressure), f.cols(f.rho), params
+                f.pairs, f.m_cols, f.cols(p.e), f.p_cols, f.rho_cols, params
             )
         de = jnp.where(evolves, _pad(de, n), 0.0)
     drho = jnp.zeros_like(f.rho)
     if scene.density == "continuity":
-        rate = _pad(physics.continuity_rate(f.pairs, f.m_cols, f.cols_v(v)), n)
-        drho = jnp.where(evolves, rate, 0.0)
+        phases = isinstance(scene.eos, Phases)
+        if phases:
+            rate = physics.interface_continuity_rate(f.pairs, f.m_cols, f.rho_cols, f.cols_v(v))
+        else:
+            rate = physics.continuity_rate(f.pairs, f.m_cols, f.cols_v(v))
+        if scene.delta_sph:
+            c = eos_of(scene, p.phase).sound_speed(f.rho, p.e)
+            same = None
+            if phases:
+                ph = f.cols(p.phase)
+                same = physics.rows(ph, f.pairs)[:, None] == physics.gather(ph, f.pairs.j)
+            rate = rate + physics.density_diffusion(
+                f.pairs, f.m_cols, f.rho_cols, f.cols(c), params.delta, same
+            )
+        drho = jnp.where(evolves, _pad(rate, n), 0.0)
     return de, drho
 
 
@@ -653,13 +714,13 @@ def frame(scene: Scene, p: Particles) -> dict:
         "x": np.asarray(p.x),
         "v": np.asarray(p.v),
         "rho": rho,
-        "p": np.asarray(scene.eos.pressure(rho, e)),
+        "p": np.asarray(eos_of(scene, p.phase).pressure(rho, e)),
         "e": e,
         "h": np.asarray(p.h),
         "m": np.asarray(p.m),
         "mobile": np.asarray(p.mobile),
         "kind": np.asarray(p.kind),
-    }
+    } | ({} if p.phase is None else {"phase": np.asarray(p.phase)})
 
 
 def state_of(carry: Carry) -> dict:
@@ -669,6 +730,8 @@ def state_of(carry: Carry) -> dict:
     out["crossed"] = np.asarray(carry.crossed)
     if p.av is not None:
         out["av"] = np.asarray(p.av)
+    if p.phase is not None:
+        out["phase"] = np.asarray(p.phase)
     out.update(
         dt_next=float(carry.dt_next),
         steps=int(carry.steps),
@@ -700,6 +763,7 @@ def restore(scene: Scene, search, state: dict, params: Params, t_end: float) -> 
         t=jnp.asarray(state["t"], dtype),
         kind=jnp.asarray(state["kind"], jnp.int32),
         av=a("av") if "av" in state else None,
+        phase=jnp.asarray(state["phase"], jnp.int32) if "phase" in state else None,
     )
     p.validate()
     nbrs = allocate(scene, search, p)

@@ -12,6 +12,7 @@ Layout of ``<out>/<name>.h5`` (all particles, all saved frames; N is fixed over 
     /m        [N]         mass
     /mobile   [N]         1 for moving particles, 0 for fixed ones (end layers, walls)
     /kind     [N]         0 fluid, 1 wall particle
+    /phase    [N]         which fluid (scenes of several phases only)
     /xyz      [F, N, 3]   positions padded with zeros to 3 components (for XDMF readers)
     /v3       [F, N, 3]   velocities padded likewise
     /state/   raw leap-frog state per frame, for ``--restart`` (see ``read_state``):
@@ -105,6 +106,8 @@ class FrameWriter:
                 f.create_dataset("mobile", data=np.asarray(frame["mobile"]).astype(np.int8))
                 kind = frame.get("kind", np.zeros(len(frame["m"]), np.int8))
                 f.create_dataset("kind", data=np.asarray(kind).astype(np.int8))
+                if "phase" in frame:
+                    f.create_dataset("phase", data=np.asarray(frame["phase"]).astype(np.int8))
             for k, a in rows.items():
                 if a.dtype == bool:
                     a = a.astype(np.int8)
@@ -214,7 +217,7 @@ def write_xdmf(h5path) -> Path:
             f'<Attribute Name="v" AttributeType="Vector" Center="Node">'
             f"{_slab(name, 'v3', i, *info['v3'])}</Attribute>"
         )
-        for k in ("m", "mobile", "kind"):
+        for k in ("m", "mobile", "kind") + (("phase",) if "phase" in info else ()):
             shape, dtype = info[k]
             kind = "Float" if np.dtype(dtype).kind == "f" else "Int"
             attrs.append(

@@ -31,6 +31,11 @@ __all__ = [
     "momentum_rate",
     "energy_rate",
     "conductivity_rate",
+    "laminar_viscosity",
+    "density_diffusion",
+    "interface_continuity_rate",
+    "interface_pressure_rate",
+    "penalty_acceleration",
     "adaptive_h",
     "GradH",
     "grad_h_terms",
@@ -157,6 +162,113 @@ def energy_rate(pairs: Pairs, m: Array, t_ab: Array, v: Array) -> Array:
     """
     vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
     return 0.5 * _sum(gather(m, pairs.j) * t_ab * jnp.sum(vab * pairs.dw, axis=-1), pairs.mask)
+
+
+def _laplacian_weight(pairs: Pairs) -> Array:
+    """x_ab . grad_a W_ab / (r_ab^2 + 0.01 h_ab^2): the pair weight of Brookshaw's Laplacian."""
+    xw = jnp.sum(pairs.dx * pairs.dw, axis=-1)
+    return xw / (pairs.r**2 + 0.01 * pairs.h**2)
+
+
+def laminar_viscosity(pairs: Pairs, m: Array, rho: Array, v: Array, nu: Array) -> Array:
+    """Morris, Fox & Zhu (1997) laminar viscosity, kinematic viscosity ``nu``:
+
+    dv_a/dt += sum_b m_b (mu_a + mu_b) / (rho_a rho_b) x_ab . grad_a W_ab v_ab
+               / (r_ab^2 + 0.01 h_ab^2),  with mu = rho nu.
+    """
+    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    ra, rb = rows(rho, pairs)[:, None], gather(rho, pairs.j)
+    rb = jnp.where(pairs.mask, rb, 1.0)
+    coef = gather(m, pairs.j) * nu * (ra + rb) / (ra * rb) * _laplacian_weight(pairs)
+    return _sum(coef[..., None] * vab, pairs.mask)
+
+
+def density_diffusion(
+    pairs: Pairs, m: Array, rho: Array, c: Array, delta: Array, same: Array | None = None
+) -> Array:
+    """Molteni & Colagrossi (2009) density diffusion (delta-SPH), added to eq. (7):
+
+    drho_a/dt += 2 delta h_ab c_ab sum_b (m_b / rho_b) (rho_a - rho_b) x_ab . grad_a W_ab
+                 / (r_ab^2 + 0.01 h_ab^2)
+
+    (delta times h c times an SPH Laplacian of rho; c_ab the pair's mean sound speed, c0
+    for nearly incompressible water): it damps the pressure noise of weakly compressible
+    flow.  The sign makes it diffusive: rho_a rises where its neighbours are denser.
+    ``same`` ([R, K] bool, optional) limits it to pairs of one phase: density must not
+    diffuse across a gas-liquid interface.
+    """
+    ra, rb = rows(rho, pairs)[:, None], gather(rho, pairs.j)
+    rb = jnp.where(pairs.mask, rb, 1.0)
+    cab = 0.5 * (rows(c, pairs)[:, None] + gather(c, pairs.j))
+    q = 2 * delta * pairs.h * cab * gather(m, pairs.j) / rb * (ra - rb)
+    q = q * _laplacian_weight(pairs)
+    return _sum(q, pairs.mask if same is None else pairs.mask & same)
+
+
+def interface_continuity_rate(pairs: Pairs, m: Array, rho: Array, v: Array) -> Array:
+    """The continuity equation that matches ``interface_pressure_rate`` (energy-consistent):
+
+        drho_a/dt = (rho_a^2 / m_a) sum_b (V_a^2 + V_b^2) w_ab v_ab . grad_a W_ab,
+        w_ab = rho_b / (rho_a + rho_b).
+
+    With one fluid and equal volumes it is eq. (7).  It is the form for which the work of
+    the pressure force equals the change of sum_a m_a e(rho_a), so that a barotropic flow
+    conserves its energy: beside water, a gas particle takes (almost) all of the pair's
+    compression and a water particle none of it.  Measured: with the volume form
+    rho_a sum_b V_b v_ab . grad_a W_ab instead, steam and water at rest (1000 : 1) gained
+    kinetic energy exponentially from t = 0.1 s, and halving dt did not change the rate.
+    """
+    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    ra, rb = rows(rho, pairs)[:, None], _nz(gather(rho, pairs.j), pairs)
+    va, vb = rows(m, pairs) / rows(rho, pairs), gather(m, pairs.j) / rb
+    q = (va[:, None] ** 2 + vb**2) * rb / (ra + rb) * jnp.sum(vab * pairs.dw, axis=-1)
+    return rows(rho, pairs) ** 2 / rows(m, pairs) * _sum(q, pairs.mask)
+
+
+def interface_pressure_rate(pairs: Pairs, m: Array, rho: Array, p: Array) -> Array:
+    """Hu & Adams (2006) pressure force for several phases:
+
+        dv_a/dt = -(1/m_a) sum_b (V_a^2 + V_b^2) p_ab grad_a W_ab,  V = m / rho,
+        p_ab = (rho_b p_a + rho_a p_b) / (rho_a + rho_b).
+
+    With one fluid and equal volumes it is -(V/rho_a) sum_b (p_a + p_b) grad_a W_ab, eq. (5)
+    in volume form.  Across an interface the density-weighted p_ab is the light particle's
+    pressure, so the steep hydrostatic gradient of the water does not leak into the gas
+    (divided by the gas density it would throw the gas off the interface).  Momentum is
+    conserved: the pair force is antisymmetric.
+    """
+    va, vb = (
+        rows(m, pairs) / rows(rho, pairs),
+        gather(m, pairs.j) / _nz(gather(rho, pairs.j), pairs),
+    )
+    ra, rb = rows(rho, pairs)[:, None], _nz(gather(rho, pairs.j), pairs)
+    pab = (rb * rows(p, pairs)[:, None] + ra * gather(p, pairs.j)) / (ra + rb)
+    q = (va[:, None] ** 2 + vb**2) * pab
+    return -_sum(q[..., None] * pairs.dw, pairs.mask) / rows(m, pairs)[:, None]
+
+
+def _nz(a: Array, pairs: Pairs) -> Array:
+    """A pair array with 1 on empty slots (safe to divide by)."""
+    return jnp.where(pairs.mask, a, 1.0)
+
+
+def penalty_acceleration(
+    pairs: Pairs, m: Array, phase: Array, d: Array, r0: Array, n1: int, n2: int
+) -> Array:
+    """The seed's interface penalty: eq. (12)'s repulsion between particles of different
+    phases, f_ab = D [(r0/r)^n1 - (r0/r)^n2] x_ab / r^2 for r < r0, shared by mass:
+
+        dv_a/dt = sum_(b in another phase) 2 m_b / (m_a + m_b) f_ab,
+
+    so that m_a dv_a/dt pairs with -m_b dv_b/dt (momentum is conserved) and a light
+    particle recoils more than the heavy one it meets.
+    """
+    other = pairs.mask & (rows(phase, pairs)[:, None] != gather(phase, pairs.j))
+    q = r0 / pairs.r
+    mag = jnp.where(other & (pairs.r < r0), d * (q**n1 - q**n2) / pairs.r**2, 0.0)
+    mb = gather(m, pairs.j)
+    share = 2 * mb / (rows(m, pairs)[:, None] + jnp.where(other, mb, 1.0))
+    return jnp.sum((mag * share)[..., None] * pairs.dx, axis=1)
 
 
 def own_pressure_term(pairs: Pairs, t_ab: Array, p: Array, rho: Array) -> Array:

@@ -290,3 +290,92 @@ def scaling_figure(out, rows: list[dict], name="scaling") -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def tank_figure(out, cfg, fr: dict, rows: list[dict], name: str | None = None) -> Path:
+    """Pressure against depth at the last frame (with rho0 g (H - y)), and the interior
+    pressure error and kinetic energy against time."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    depth = cfg.height - fr["x"][:, -1]
+    ax[0].plot(depth, fr["p"], ".", ms=2, alpha=0.5, rasterized=True, label="SPH particles")
+    d = np.linspace(0, cfg.height, 50)
+    ax[0].plot(d, cfg.rho0 * cfg.g * d, "k-", lw=1, label="ρ0 g (H - y)")
+    ax[0].set(
+        xlabel="depth H - y (m)",
+        ylabel="pressure (Pa)",
+        title=f"hydrostatic tank {cfg.dim}D, t = {fr['t']:.3g} s, N = {len(depth)}",
+    )
+    ax[0].legend(fontsize=8)
+    t = [r["t"] for r in rows]
+    ax[1].plot(t, [100 * r["p_err"] for r in rows], "o-", label="interior pressure error (%)")
+    ax[1].set(xlabel="t (s)", ylabel="mean |p - ρ0 g (H - y)| / (ρ0 g H) (%)")
+    tw = ax[1].twinx()
+    tw.semilogy(t[1:], [max(r["kinetic"], 1e-30) for r in rows[1:]], "s--", color="C1")
+    tw.set_ylabel("kinetic energy (J)", color="C1")
+    ax[1].legend(fontsize=8, loc="upper left")
+    path = out / f"{name or f'tank{cfg.dim}d'}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def dam_break_figure(out, runs: list[dict], refs: dict, *, t_max: float | None = None,
+                     name: str = "dam_break") -> Path:  # fmt: skip
+    """Surge front Z = x/a against T = t sqrt(2 g / a), one line per run, the experiments as
+    markers; and the particles of the finest run at its last frame, coloured by pressure."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.4), constrained_layout=True)
+    marks = "osD^v<>"
+    for k, (label, ref) in enumerate(refs.items()):
+        ax[0].plot(ref["T"], ref["Z"], marks[k % len(marks)], mfc="none", color="k", ms=5,
+                   label=label)  # fmt: skip
+    for r in runs:
+        ax[0].plot(r["T"], r["Z"], "-", label=f"SPH, {r['n']} across a ({r['n_particles']})")
+    t_max = t_max if t_max is not None else max(r["T"][-1] for r in runs)
+    z_max = max(max(r["Z"]) for r in runs)
+    ax[0].set(xlabel="T = t sqrt(2g/a)", ylabel="Z = x_front / a", title="dam-break surge front",
+              xlim=(0, 1.05 * t_max), ylim=(0.8, 1.1 * z_max))  # fmt: skip
+    ax[0].legend(fontsize=7)
+    fin = runs[-1]["final"]
+    a = runs[-1]["a"]
+    p_ref = float(np.percentile(fin["p"], 99))  # wall-impact spikes would hide the field
+    sc = ax[1].scatter(fin["x"][:, 0] / a, fin["x"][:, 1] / a, c=fin["p"], s=2, cmap="viridis",
+                       vmin=0, vmax=max(p_ref, 1e-12), rasterized=True)  # fmt: skip
+    fig.colorbar(sc, ax=ax[1], label="pressure (Pa)")
+    ax[1].set(xlabel="x / a", ylabel="y / a", aspect="equal",
+              title=f"T = {runs[-1]['T'][-1]:.2f}, {runs[-1]['n']} across a")  # fmt: skip
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def layers_figure(out, cfg, fr: dict, rows: list[dict], name: str = "layers") -> Path:
+    """The particles of two phases coloured by phase and by pressure at the last frame, and
+    the interpenetrated count and interface height against time."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    x, ph = fr["x"], fr["phase"]
+    for k, (label, colour) in enumerate((("water", "C0"), ("gas", "C1"))):
+        sel = ph == k
+        ax[0].plot(x[sel, 0], x[sel, 1], ".", ms=2, color=colour, label=label)
+    ax[0].set(aspect="equal", xlabel="x (m)", ylabel="y (m)", title=f"phases, t = {fr['t']:.3g} s")
+    ax[0].legend(fontsize=8, loc="upper right")
+    sc = ax[1].scatter(x[:, 0], x[:, 1], c=fr["p"], s=3, cmap="viridis", rasterized=True)
+    fig.colorbar(sc, ax=ax[1], label="pressure (Pa)")
+    ax[1].set(aspect="equal", xlabel="x (m)", title="pressure")
+    t = [r["t"] for r in rows]
+    ax[2].plot(t, [r["interpenetrated"] for r in rows], "o-", label="interpenetrated particles")
+    ax[2].set(xlabel="t (s)", ylabel="count")
+    tw = ax[2].twinx()
+    tw.plot(t, [r["interface"] for r in rows], "s--", color="C1")
+    tw.set_ylabel("interface height (m)", color="C1")
+    ax[2].legend(fontsize=8, loc="upper left")
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

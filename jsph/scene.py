@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from . import kernels
 from .boundaries import Walls
-from .eos import IdealGas
+from .eos import IdealGas, Phases
 
 __all__ = ["Scene", "DENSITY_FORMS", "H_MODES"]
 
@@ -22,7 +22,10 @@ class Scene:
     ----------
     dim : spatial dimension (1, 2 or 3).
     kernel : a ``jsph.kernels`` kernel.
-    eos : equation of state (``jsph.eos``).
+    eos : equation of state (``jsph.eos``), or ``Phases``: one per phase, for a scene of
+        several fluids (particles carry ``phase``).  Such a scene uses the interface forms of
+        the pressure and continuity terms (``physics.interface_pressure_rate``,
+        ``physics.interface_continuity_rate``), which stay bounded at large density ratios.
     density : ``"summation"`` (eq. 6) or ``"continuity"`` (eq. 7).
     h_mode : ``"constant"``, ``"adaptive"`` (h = eta (m / rho)^(1/dim), from the previous
         density, kernels at the pair mean h), or ``"gradh"``: h and rho solved together each
@@ -41,6 +44,13 @@ class Scene:
     dt : a fixed time step, or None for the CFL rule.
     cfl : Courant number of the CFL rule.
     walls : wall surfaces and treatments (``jsph.boundaries.Walls``), or None.
+    gravity : a constant body force per unit mass, one component per axis.
+    laminar : Morris's laminar viscosity with ``Params.nu`` (``physics.laminar_viscosity``);
+        barotropic scenes only (its heating is not in the energy equation).
+    delta_sph : Molteni & Colagrossi's density diffusion with ``Params.delta``
+        (``physics.density_diffusion``); needs continuity density.
+    penalty : the interface penalty force between phases (``physics.penalty_acceleration``,
+        strength ``Params.phase_d`` and range ``Params.phase_r0``; exponents ``penalty_n``).
     block_rows : evaluate the pair sums in blocks of this many rows (``integrate.blocked``
         says which scenes can), or None for whole [R, K] arrays.
     """
@@ -62,6 +72,10 @@ class Scene:
     walls: Walls | None = None
     block_rows: int | None = None
     gravity: tuple[float, ...] | None = None  # body force per unit mass, one per axis
+    laminar: bool = False  # Morris laminar viscosity (Params.nu)
+    delta_sph: bool = False  # density diffusion in the continuity equation (Params.delta)
+    penalty: bool = False  # the interface penalty force between phases (Params.phase_d)
+    penalty_n: tuple[int, int] = (12, 4)  # its exponents n1 > n2, as in eq. (12)
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):
@@ -82,5 +96,22 @@ class Scene:
             raise ValueError(f"gravity needs {self.dim} components, got {self.gravity}")
         if self.block_rows is not None and not self.block_rows >= 1:
             raise ValueError(f"block_rows must be a positive count, got {self.block_rows}")
+        if self.laminar and self.energy:
+            raise ValueError(
+                "laminar=True needs energy=False: the laminar term's heating is not in the "
+                "energy equation, so the total energy would not be conserved"
+            )
+        if isinstance(self.eos, Phases):
+            if self.density != "continuity" or self.energy or self.h_mode != "constant":
+                raise ValueError(
+                    "a scene of several phases needs density='continuity', energy=False and "
+                    "h_mode='constant' (barotropic phases, the volume forms)"
+                )
+        if self.penalty and not isinstance(self.eos, Phases):
+            raise ValueError("penalty=True is a force between phases: it needs eos=Phases(...)")
+        if not self.penalty_n[0] > self.penalty_n[1]:
+            raise ValueError(f"penalty_n needs n1 > n2, got {self.penalty_n}")
+        if self.delta_sph and self.density != "continuity":
+            raise ValueError("delta_sph=True needs density='continuity' (it diffuses eq. 7)")
         if not self.eta > 0:
             raise ValueError(f"eta must be positive, got eta={self.eta}")

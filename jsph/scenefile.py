@@ -1,9 +1,10 @@
 """Scene files: a small TOML file describing a run, for ``jsph run FILE``.
 
-    scene = "shock-tube"          # which scene
-    base = "default"              # "default" or "book": the scheme the keys below modify
-    left = [1.0, 0.0, 1.0]        # any field of jsph.scenes.shock_tube.ShockTube
-    t_end = 0.2
+    scene = "shock-tube"          # which scene: shock-tube, hydrostatic or dam-break
+    base = "default"              # shock-tube only: "default" or "book", the scheme the
+                                  # keys below modify
+    left = [1.0, 0.0, 1.0]        # any field of the scene's configuration (ShockTube,
+    t_end = 0.2                   # tank.Tank or dam_break.DamBreak)
     [output]                      # optional
     out = "results/sod"
 
@@ -16,11 +17,13 @@ import dataclasses
 import tomllib
 from pathlib import Path
 
+from .scenes import dam_break, tank
 from .scenes import shock_tube as st
 
 __all__ = ["SceneFileError", "load"]
 
-SCENES = ("shock-tube",)
+CONFIGS = {"shock-tube": st.ShockTube, "hydrostatic": tank.Tank, "dam-break": dam_break.DamBreak}
+SCENES = tuple(CONFIGS)
 BASES = {"default": st.DEFAULT, "book": st.BOOK}
 
 
@@ -63,7 +66,7 @@ def _coerce(path: str, key: str, value, annotation: str):
     raise SceneFileError(f"{path}: key '{key}' has an unsupported type {annotation}")
 
 
-def load(path) -> tuple[st.ShockTube, dict]:
+def load(path) -> tuple:
     """Read a scene file; return the configuration and the [output] table."""
     path = Path(path)
     try:
@@ -75,21 +78,30 @@ def load(path) -> tuple[st.ShockTube, dict]:
     scene = data.pop("scene", None)
     if scene not in SCENES:
         raise SceneFileError(f"{path}: key 'scene' must be one of {SCENES}, got {scene!r}")
+    if scene != "shock-tube" and "base" in data:
+        raise SceneFileError(f"{path}: key 'base' is for scene 'shock-tube' only")
     base = data.pop("base", "default")
     if base not in BASES:
         raise SceneFileError(f"{path}: key 'base' must be one of {tuple(BASES)}, got {base!r}")
     output = data.pop("output", {})
     if not isinstance(output, dict) or set(output) - {"out"}:
         raise SceneFileError(f"{path}: table [output] takes only the key 'out'")
-    hints = {f.name: str(f.type) for f in dataclasses.fields(st.ShockTube)}
+    cls = CONFIGS[scene]
+    hints = {f.name: str(f.type) for f in dataclasses.fields(cls)}
     changes = {}
     for key, value in data.items():
         if key not in hints:
             raise SceneFileError(
-                f"{path}: unknown key '{key}'; the shock-tube keys are {sorted(hints)}"
+                f"{path}: unknown key '{key}'; the {scene} keys are {sorted(hints)}"
             )
         changes[key] = _coerce(str(path), key, value, hints[key])
-    cfg = BASES[base].replace(**changes)
+    if scene == "shock-tube":
+        cfg = BASES[base].replace(**changes)
+    else:
+        try:
+            cfg = cls(**changes)
+        except (TypeError, ValueError) as err:
+            raise SceneFileError(f"{path}: {err}") from None
     try:
         cfg.validate()
     except ValueError as err:

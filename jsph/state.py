@@ -32,6 +32,7 @@ class Particles(NamedTuple):
     t: Array  # scalar time
     kind: Array  # [N] int: 0 fluid, 1 wall particle (see ``jsph.boundaries``)
     av: Array | None = None  # [N] viscosity coefficient alpha_a, when a switch is on
+    phase: Array | None = None  # [N] int: which fluid (index into the scene's Phases)
 
     @property
     def n(self) -> int:
@@ -82,6 +83,10 @@ class Particles(NamedTuple):
         if (np.asarray(self.mobile) & (kind == 1)).any():
             i = int(np.argmax(np.asarray(self.mobile) & (kind == 1)))
             raise ValueError(f"wall particle {i} is marked mobile; walls are fixed")
+        if self.phase is not None:
+            ph = np.asarray(self.phase)
+            if ph.shape != (n,) or not np.issubdtype(ph.dtype, np.integer) or (ph < 0).any():
+                raise ValueError(f"phase must be {n} non-negative integers, got {ph!r}")
         x = np.asarray(self.x)
         _, first, counts = np.unique(x, axis=0, return_index=True, return_counts=True)
         if (counts > 1).any():
@@ -89,7 +94,9 @@ class Particles(NamedTuple):
             raise ValueError(f"overlapping particles: two or more particles at x={x[i]}")
 
     @classmethod
-    def create(cls, *, x, v, rho, e, m, h, mobile=None, kind=None, t=0.0, av=None) -> Particles:
+    def create(
+        cls, *, x, v, rho, e, m, h, mobile=None, kind=None, t=0.0, av=None, phase=None
+    ) -> Particles:
         """Particles with zero rates; ``x`` of shape [N] is taken as 1D."""
         x = jnp.asarray(x)
         if x.ndim == 1:
@@ -112,6 +119,7 @@ class Particles(NamedTuple):
             t=jnp.asarray(t, x.dtype),
             kind=kind,
             av=None if av is None else jnp.asarray(av, x.dtype) + z,
+            phase=None if phase is None else jnp.asarray(phase, jnp.int32) + z.astype(jnp.int32),
         )
 
 
@@ -125,6 +133,11 @@ class Params(NamedTuple):
         scenes with Lennard-Jones walls).
     alpha_min, av_decay : floor and decay constant of the viscosity switch (used only by
         scenes that turn it on; ``alpha`` is then its ceiling).
+    nu : kinematic viscosity of the laminar term (scenes with ``laminar``), e.g. 1e-6 m^2/s
+        for water.
+    delta : coefficient of the density diffusion (scenes with ``delta_sph``; 0.1 is usual).
+    phase_d, phase_r0 : strength and range of the interface penalty force (scenes with
+        ``penalty``), as D and r0 of eq. (12).
     """
 
     alpha: Array | float = 1.0
@@ -135,3 +148,7 @@ class Params(NamedTuple):
     wall_r0: Array | float = 0.0
     alpha_min: Array | float = 0.25  # measured: 0.1 rang behind the shock (L1 v x1.9, Liu & Liu)
     av_decay: Array | float = 0.1
+    nu: Array | float = 0.0
+    delta: Array | float = 0.1
+    phase_d: Array | float = 0.0
+    phase_r0: Array | float = 0.0

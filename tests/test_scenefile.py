@@ -33,6 +33,11 @@ def test_book_and_default_files_are_the_builtin_configs():
         ('scene = "shock-tube"\nconductivity = 1\n', "key 'conductivity' must be true or false"),
         ('scene = "shock-tube"\nt_end = 0.2\nt_end = 0.3\n', "not valid TOML"),
         ('scene = "shock-tube"\n[output]\ndir = "x"\n', "table [output] takes only"),
+        ('scene = "dam-break"\nbase = "book"\n', "key 'base' is for scene 'shock-tube' only"),
+        ('scene = "dam-break"\nwidth = 2\n', "unknown key 'width'; the dam-break keys"),
+        ('scene = "dam-break"\nn = 2\n', "need at least 4 particles across the column"),
+        ('scene = "hydrostatic"\ndim = 4\n', "the tank is 2D or 3D"),
+        ('scene = "hydrostatic"\ndelta = "on"\n', "key 'delta' must be a number"),
     ],
 )
 def test_malformed_file_names_the_problem(tmp_path, text, message):
@@ -40,3 +45,13 @@ def test_malformed_file_names_the_problem(tmp_path, text, message):
     f.write_text(text)
     with pytest.raises(scenefile.SceneFileError, match=message.replace("[", r"\[")):
         scenefile.load(f)
+
+
+def test_water_scene_files_are_their_configs():
+    from jsph.scenes import dam_break, tank
+
+    cfg, output = scenefile.load(SCENES / "dam_break.toml")
+    assert cfg == dam_break.DamBreak(n=20, t_end_T=3.0, alpha=0.1)
+    assert output == {"out": "results/dam_break"}
+    cfg, _ = scenefile.load(SCENES / "hydrostatic.toml")
+    assert cfg == tank.Tank(n=20, t_end=0.5)

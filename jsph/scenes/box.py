@@ -7,7 +7,6 @@ as deep as the kernel support.  A wall treatment that works keeps the gas at res
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 
 import jax.numpy as jnp
@@ -95,12 +94,7 @@ def build(
         ghost_reach=reach if "ghost" in tr else 0.0,
     )
     if walls.ghost:  # slots per image type: 1.5x the sources of the initial layout, + 16
-        kind_j = jnp.asarray(kind)
-        counts = [
-            int(jnp.sum(bd.near_surfaces(walls, combo, jnp.asarray(x), kind_j, reach)))
-            for combo in walls.image_types
-        ]
-        walls = dataclasses.replace(walls, ghost_capacity=tuple(int(1.5 * c) + 16 for c in counts))
+        walls = bd.sized_for(walls, x, kind)
     scene = Scene(
         dim=dim,
         kernel=kern,

@@ -1,9 +1,8 @@
-"""Water at rest in a tank, 2D, against p = rho0 g (H - y) (issue #8, first part).
+"""Water at rest in a tank, 2D or 3D, against p = rho0 g (H - y) (issue #8).
 
-Water (Cole's EOS, eq. 13, c0 = ``c_factor`` sqrt(2 g H)) fills [0, W] x [0, H] on a square
-lattice; ghost walls at x = 0, x = W and y = 0, the top is free.  Continuity density
-(eq. 7), no energy equation, artificial viscosity alpha (beta = 0), gravity -g along y.
-The initial density is hydrostatic: rho = rho0 (1 + rho0 g (H - y) / B)^(1/gamma).
+Water (Cole's EOS, eq. 13, c0 = ``c_factor`` sqrt(2 g H)) fills [0, W]^(d-1) x [0, H] on a
+square lattice; ghost walls on the sides and the bottom, the top is free (``water_box``,
+which the dam break shares).  y stands for the vertical axis, the last one.
 """
 
 from __future__ import annotations
@@ -15,19 +14,20 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from .. import integrate, kernels
+from .. import integrate, io, kernels, plot
 from .. import neighbours as nb
-from ..boundaries import Plane, Walls
+from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole
 from ..scene import Scene
 from ..state import Params, Particles
 
-__all__ = ["Tank", "build", "run", "pressure_error"]
+__all__ = ["Tank", "water_box", "ghost_box_search", "build", "run", "pressure_error"]
 
 
 @dataclass(frozen=True)
 class Tank:
-    """Width, height, particles across, g, rho0, the sound-speed factor, alpha, end time."""
+    """Width, height, particles across, g, rho0, the sound-speed factor, alpha, end time;
+    ``dim`` 2 or 3 (in 3D the tank is ``width`` deep too and gravity acts along z)."""
 
     width: float = 1.0
     height: float = 1.0
@@ -39,16 +39,20 @@ class Tank:
     t_end: float = 1.0
     frames: int = 11
     eta: float = 1.2
+    dim: int = 2
+    delta: float | None = None  # density diffusion coefficient (None: off)
+    nu: float | None = None  # laminar kinematic viscosity in m^2/s (None: off)
     dtype: str = "float64"
 
     def validate(self) -> None:
+        if self.dim not in (2, 3):
+            raise ValueError(f"the tank is 2D or 3D, got dim={self.dim}")
         if self.n < 4:
             raise ValueError(f"need at least 4 particles across, got n={self.n}")
         for name in ("width", "height", "g", "rho0", "c_factor", "t_end", "eta"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {name}={getattr(self, name)}")
-        if self.alpha < 0:
-            raise ValueError(f"alpha must be >= 0, got alpha={self.alpha}")
+        check_water_terms(self)
         if self.frames < 2:
             raise ValueError(f"frames must be >= 2, got {self.frames}")
 
@@ -57,40 +61,85 @@ class Tank:
         return self.c_factor * float(np.sqrt(2 * self.g * self.height))
 
 
-def build(cfg: Tank):
-    """Scene, particles, params and search of the tank."""
-    cfg.validate()
-    dtype = jnp.dtype(cfg.dtype)
-    s = cfg.width / cfg.n
-    ny = int(round(cfg.height / s))
-    xs = (np.arange(cfg.n) + 0.5) * s
-    ys = (np.arange(ny) + 0.5) * s
-    x = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
-    eos = Cole(rho0=cfg.rho0, c0=cfg.c0, gamma=7.0)
-    p_h = cfg.rho0 * cfg.g * (cfg.height - x[:, 1])
-    rho = cfg.rho0 * (1 + p_h / eos.b) ** (1 / eos.gamma)
-    m = cfg.rho0 * s * s  # lattice cell mass at the reference density
-    kern = kernels.CubicSpline()
-    h = cfg.eta * s
+def check_water_terms(cfg) -> None:
+    """The dissipation options of a water configuration: alpha, delta and nu."""
+    if cfg.alpha < 0:
+        raise ValueError(f"alpha must be >= 0, got alpha={cfg.alpha}")
+    if cfg.delta is not None and not cfg.delta >= 0:
+        raise ValueError(f"delta must be >= 0 (or None: off), got delta={cfg.delta}")
+    if cfg.nu is not None and not cfg.nu >= 0:
+        raise ValueError(f"nu must be >= 0 (or None: off), got nu={cfg.nu}")
+
+
+def ghost_box_search(extent: tuple[float, ...], h: float, kern):
+    """The grid search and ghost reach of a box [0, extent] with ghost walls: cut-off 1.3 x
+    the kernel support (room for h to vary), skin h / 2, the box padded by the images."""
     r_cut = kern.support * h * 1.3
     skin = 0.5 * h
     reach = r_cut + skin
+    pad = 2 * reach + 2 * kern.support * h
+    search = nb.GridNeighbours(
+        lo=(-pad,) * len(extent), hi=tuple(e + pad for e in extent), r_cutoff=r_cut, skin=skin
+    )
+    return search, reach
+
+
+def water_box(
+    *,
+    dim: int,
+    fluid: tuple[float, ...],
+    tank: tuple[float, ...],
+    spacing: float,
+    g: float,
+    rho0: float,
+    c0: float,
+    alpha: float,
+    eta: float,
+    dtype: str,
+    delta: float | None = None,
+    nu: float | None = None,
+    headroom: float = 1.5,
+    at_rest: bool = True,
+):
+    """Water on a lattice filling [0, fluid[k]] on every axis, in an open-topped tank.
+
+    The last axis is vertical (gravity -g along it).  Ghost walls stand at 0 and
+    ``tank[k]`` on each horizontal axis k and at 0 on the vertical one; the top is free.
+    ``at_rest``: the water stays near its layout, so the image slots are sized for it
+    (``boundaries.sized_for``); otherwise every image type gets one slot per particle.
+    Cole's EOS (eq. 13), continuity density (eq. 7), no energy equation, artificial
+    viscosity alpha (beta = 0); with ``delta`` the density diffusion, with ``nu`` the
+    laminar viscosity.  The initial density is hydrostatic,
+    rho = rho0 (1 + rho0 g (H - z) / B)^(1/gamma), with H = fluid[-1].  Returns the scene,
+    particles, params and search.
+    """
+    dt_ = jnp.dtype(dtype)
+    axes = [(np.arange(int(round(f / spacing))) + 0.5) * spacing for f in fluid]
+    x = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim)
+    eos = Cole(rho0=rho0, c0=c0, gamma=7.0)
+    p_h = rho0 * g * (fluid[-1] - x[:, -1])
+    rho = rho0 * (1 + p_h / eos.b) ** (1 / eos.gamma)
+    m = rho0 * spacing**dim  # lattice cell mass at the reference density
+    kern = kernels.CubicSpline()
+    h = eta * spacing
+    search, reach = ghost_box_search(tuple(tank[: dim - 1]) + (headroom * fluid[-1],), h, kern)
     particles = Particles.create(
-        x=jnp.asarray(x, dtype),
-        v=jnp.zeros(x.shape, dtype),
-        rho=jnp.asarray(rho, dtype),
+        x=jnp.asarray(x, dt_),
+        v=jnp.zeros(x.shape, dt_),
+        rho=jnp.asarray(rho, dt_),
         e=0.0,
         m=m,
         h=h,
     )
-    walls = Walls(
-        surfaces=(Plane(0, 0.0, 1), Plane(0, cfg.width, -1), Plane(1, 0.0, 1)),
-        ghost=True,
-        ghost_capacity=len(x),
-        ghost_reach=reach,
-    )
+    surfaces = []
+    for k in range(dim - 1):
+        surfaces += [Plane(k, 0.0, 1), Plane(k, tank[k], -1)]
+    surfaces.append(Plane(dim - 1, 0.0, 1))
+    walls = Walls(surfaces=tuple(surfaces), ghost=True, ghost_capacity=len(x), ghost_reach=reach)
+    if at_rest:
+        walls = sized_for(walls, x)
     scene = Scene(
-        dim=2,
+        dim=dim,
         kernel=kern,
         eos=eos,
         density="continuity",
@@ -99,26 +148,56 @@ def build(cfg: Tank):
         viscosity=True,
         cfl=0.3,
         walls=walls,
-        gravity=(0.0, -cfg.g),
+        gravity=(0.0,) * (dim - 1) + (-g,),
+        delta_sph=delta is not None,
+        laminar=nu is not None,
     )
-    pad = 2 * reach + 2 * kern.support * h
-    search = nb.GridNeighbours(
-        lo=(-pad, -pad), hi=(cfg.width + pad, 1.5 * cfg.height + pad), r_cutoff=r_cut, skin=skin
+    params = Params(
+        alpha=jnp.asarray(alpha, dt_),
+        beta=jnp.asarray(0.0, dt_),
+        delta=jnp.asarray(0.0 if delta is None else delta, dt_),
+        nu=jnp.asarray(0.0 if nu is None else nu, dt_),
     )
-    params = Params(alpha=jnp.asarray(cfg.alpha, dtype), beta=jnp.asarray(0.0, dtype))
     return scene, particles, params, search
+
+
+def build(cfg: Tank):
+    """Scene, particles, params and search of the tank."""
+    cfg.validate()
+    across = (cfg.width,) * (cfg.dim - 1)
+    return water_box(
+        dim=cfg.dim,
+        fluid=across + (cfg.height,),
+        tank=across,
+        spacing=cfg.width / cfg.n,
+        g=cfg.g,
+        rho0=cfg.rho0,
+        c0=cfg.c0,
+        alpha=cfg.alpha,
+        eta=cfg.eta,
+        dtype=cfg.dtype,
+        delta=cfg.delta,
+        nu=cfg.nu,
+    )
 
 
 def pressure_error(cfg: Tank, fr: dict, depth_margin: float = 0.1) -> float:
     """Mean |p - rho0 g (H - y)| / (rho0 g H) over the interior (a margin from walls and top)."""
-    x, y = fr["x"][:, 0], fr["x"][:, 1]
+    xs, y = fr["x"][:, :-1], fr["x"][:, -1]
     mg = depth_margin * cfg.height
-    inner = (x > mg) & (x < cfg.width - mg) & (y > mg) & (y < cfg.height - mg)
+    inner = np.all((xs > mg) & (xs < cfg.width - mg), axis=1) & (y > mg) & (y < cfg.height - mg)
     ref = cfg.rho0 * cfg.g * (cfg.height - y[inner])
     return float(np.mean(np.abs(fr["p"][inner] - ref)) / (cfg.rho0 * cfg.g * cfg.height))
 
 
-def run(cfg: Tank = Tank(), *, progress=None) -> dict:
+def _late_mean(frames: list[dict], t_end: float) -> dict:
+    """Per-particle x and p averaged over the frames of the second half of a run."""
+    late = [fr for fr in frames if fr["t"] >= 0.5 * t_end]
+    return {k: np.mean([fr[k] for fr in late], axis=0) for k in ("x", "p")}
+
+
+def run(cfg: Tank = Tank(), *, out=None, progress=None) -> dict:
+    """Run the tank; with ``out`` write the frames (HDF5 + XDMF) and a figure there."""
     t0 = time.perf_counter()
     scene, p, params, search = build(cfg)
     res = integrate.run(
@@ -132,9 +211,9 @@ def run(cfg: Tank = Tank(), *, progress=None) -> dict:
     )
     rows = []
     for fr in res.frames:  # pressure error and kinetic energy of every frame
-        ke = float(0.5 * np.sum(fr["m"] * np.sum(fr["v"] ** 2, 1)))
+        ke = integrate.total_energy(fr["m"], fr["v"], fr["e"], fr["mobile"])  # e = 0 here
         rows.append({"t": fr["t"], "p_err": pressure_error(cfg, fr), "kinetic": ke})
-    return {
+    summary = {
         "n_particles": p.n,
         "steps": res.steps,
         "wall_s": res.wall_s,
@@ -142,7 +221,18 @@ def run(cfg: Tank = Tank(), *, progress=None) -> dict:
         "leaked": res.leaked,
         "rows": rows,
         "pressure_error": max(r["p_err"] for r in rows[1:]),
+        # the column rings in its quarter-wave acoustic mode (period 4 H / c0): the error of
+        # each particle's pressure and position averaged over the second half of the run is
+        # that of the state it rings about
+        "pressure_error_time_mean": pressure_error(cfg, _late_mean(res.frames, cfg.t_end)),
         "config": dataclasses.asdict(cfg),
         "total_s": time.perf_counter() - t0,
-        "final": res.frames[-1],
+        "sound_crossings": cfg.t_end * cfg.c0 / cfg.height,
+        "particle_steps_per_s": p.n * res.steps / max(res.wall_s, 1e-12),
     }
+    if out is not None:
+        summary["files"] = {
+            "hdf5": str(io.write_frames(out, f"tank{cfg.dim}d", res.frames, meta=summary)),
+            "figure": str(plot.tank_figure(out, cfg, res.frames[-1], rows)),
+        }
+    return summary | {"final": res.frames[-1]}
