@@ -49,11 +49,16 @@ FLUID, WALL = 0, 1
 
 @dataclass(frozen=True)
 class Plane:
-    """The plane x[axis] = position; the fluid lies on the side ``side`` (+1 above, -1 below)."""
+    """The plane x[axis] = position; the fluid lies on the side ``side`` (+1 above, -1 below).
+
+    ``no_slip``: its ghost images carry -v (the wall holds the fluid), not the free-slip
+    mirror that reverses only the normal velocity.
+    """
 
     axis: int
     position: float
     side: int = 1
+    no_slip: bool = False
 
     def distance(self, x):
         """Signed distance into the fluid (negative beyond the wall)."""
@@ -238,8 +243,14 @@ def select_sources(walls: Walls, x: Array, kind: Array, reach: float) -> tuple[A
     return jnp.concatenate(srcs), over
 
 
-def images(walls: Walls, x: Array, v: Array, src: Array) -> tuple[Array, Array]:
-    """Positions and velocities of the image slots (empty slots are placed far away)."""
+def images(
+    walls: Walls, x: Array, v: Array, src: Array, velocity: bool = True
+) -> tuple[Array, Array]:
+    """Positions and velocities of the image slots (empty slots are placed far away).
+
+    ``v`` may be any vector field: with ``velocity=False`` it is mirrored (its normal
+    component reversed) also across no-slip planes, as a geometric vector is.
+    """
     n = x.shape[0]
     xs = jnp.take(x, src, axis=0, mode="clip")
     vs = jnp.take(v, src, axis=0, mode="clip")
@@ -247,7 +258,9 @@ def images(walls: Walls, x: Array, v: Array, src: Array) -> tuple[Array, Array]:
     for combo, a, b in walls.slots():
         gx, gv = xs[a:b], vs[a:b]
         for i in combo:
-            gx, gv = _reflect(walls.surfaces[i], gx, gv)
+            surf = walls.surfaces[i]
+            gx, mirrored = _reflect(surf, gx, gv)
+            gv = -gv if velocity and getattr(surf, "no_slip", False) else mirrored
         out_x.append(gx)
         out_v.append(gv)
     gx, gv = jnp.concatenate(out_x), jnp.concatenate(out_v)

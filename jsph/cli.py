@@ -686,6 +686,35 @@ def cmd_layers(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bubble(args: argparse.Namespace) -> int:
+    dtype = _precision(args)
+    from .scenes import bubble
+
+    cfg = bubble.Bubble(case=args.case, n=args.n, t_end=args.t_end, alpha=args.alpha, dtype=dtype)
+    cfg.validate()
+    res = _with_progress(
+        args, f"bubble case {cfg.case}", lambda bar: bubble.run(cfg, out=args.out, progress=bar)
+    )
+    print(
+        f"rising bubble, Hysing case {cfg.case}: {res['n_particles']} particles "
+        f"({res['n_light']} in the bubble), {res['steps']} steps to t = {cfg.t_end:g}; "
+        f"{res['s_per_step'] * 1e3:.2f} ms/step ({res['particle_steps_per_s']:.3g} "
+        f"particle-steps/s); leaked {res['leaked']}, interpenetrated {res['interpenetrated']}, "
+        f"bubble area changed by at most {100 * res['area_change']:.2f} %"
+    )
+    sph = res["comparison"]["sph"]
+    print(
+        f"SPH: V_c max {sph['V_c_max']:.4f} at t = {sph['t_V_c_max']:.3f}; circularity min "
+        f"{sph['c_min']:.4f} at t = {sph['t_c_min']:.3f}"
+        + (f"; y_c(3) {sph['y_c_t3']:.4f}" if sph["y_c_t3"] is not None else "")
+    )
+    print("| reference | " + " | ".join(next(iter(res["comparison"]["errors"].values()))) + " |")
+    for group, err in res["comparison"]["errors"].items():
+        print(f"| {group} | " + " | ".join(f"{100 * e:+.1f} %" for e in err.values()) + " |")
+    _print_files_and_json(args, res)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -784,6 +813,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--penalty", type=float, help="penalty force D between the phases (off)")
     _add_run_options(p)
     p.set_defaults(func=cmd_layers)
+    p = sub.add_parser("bubble", help="Hysing et al.'s 2D rising bubble (two phases)")
+    p.add_argument("--case", type=int, default=1, help="test case 1 (1000:100) or 2 (1000:1)")
+    p.add_argument("--n", type=int, default=40, help="particles across the unit width (40)")
+    p.add_argument("--t-end", type=float, default=3.0, help="end time (3)")
+    p.add_argument("--alpha", type=float, default=0.0, help="artificial viscosity alpha (0)")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_bubble)
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
     p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
     p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")

@@ -118,7 +118,8 @@ class Forces(NamedTuple):
     omega: Array | None  # [N] the grad-h factors Omega_a
     g_e: Array | None  # [R, K, d] m_b t_ab grad_a W_ab for the energy (blocked forces only)
     cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
-    cols_v: Callable  # velocities -> neighbour columns (images reflected)
+    cols_v: Callable  # vectors -> neighbour columns (images reflected; velocity=False: a
+    # geometric vector, mirrored also at no-slip walls)
     m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
     p_cols: Array  # pressures of the neighbour columns (images: hydrostatic, see below)
     rho_cols: Array  # densities of the neighbour columns
@@ -159,14 +160,14 @@ def _columns(scene: Scene, search, p: Particles, nbrs, h: Array):
         nbrs, xa, va = bd.ghost_update(walls, search, p.x, p.v, p.kind, nbrs, radius)
         src = nbrs.src
 
-        def cols_v(v):
-            return jnp.concatenate([v, bd.images(walls, p.x, v, src)[1]])
+        def cols_v(v, velocity=True):
+            return jnp.concatenate([v, bd.images(walls, p.x, v, src, velocity)[1]])
 
         m_cols = jnp.concatenate([p.m, bd.image_mass(walls, p.x, p.m, src)])
         return nbrs, xa, va, (lambda a: bd.extend(a, src)), cols_v, m_cols
     else:
         nbrs = search.update(p.x, nbrs, interaction_radius(scene, h))
-    return nbrs, p.x, p.v, (lambda a: a), (lambda v: v), p.m
+    return nbrs, p.x, p.v, (lambda a: a), (lambda v, velocity=True: v), p.m
 
 
 def _evolves(scene: Scene, p: Particles) -> Array:
@@ -283,8 +284,21 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         acc = acc + physics.penalty_acceleration(
             pairs, m_cols, cols(p.phase), params.phase_d, params.phase_r0, n1, n2
         )
-    if scene.laminar:
-        acc = acc + physics.laminar_viscosity(pairs, m_cols, rc, va, params.nu)
+    nu = jnp.asarray(params.nu)
+    if scene.laminar and phases:  # nu per phase: mu_a = rho_a nu[phase_a]
+        mu_cols = rc * cols(nu[p.phase] if nu.ndim else jnp.broadcast_to(nu, p.rho.shape))
+        acc = acc + physics.interface_viscosity(pairs, m_cols, rc, va, mu_cols)
+    elif scene.laminar:
+        acc = acc + physics.laminar_viscosity(pairs, m_cols, rc, va, nu)
+    if scene.surface_tension:  # two phases: colour 1 on phase 1
+        colour = cols((p.phase == 1).astype(rho.dtype))
+        smooth = physics.smoothed_colour(
+            pairs, m_cols, rc, colour, cols(h), scene.kernel, scene.dim
+        )
+        n_rows = physics.colour_gradient(pairs, m_cols, rc, cols(_pad(smooth, n)))
+        n_cols = cols_v(_pad(n_rows, n), velocity=False)
+        kappa = physics.curvature(pairs, m_cols, rc, n_cols, cols(h), scene.dim)
+        acc = acc + physics.surface_tension_acceleration(kappa, n_rows, rho[:nr], params.sigma)
     if walls is not None and walls.lj:
         wall_pair = pairs.listed & physics.gather(cols(p.kind == bd.WALL), pairs.j)
         acc = acc + bd.lj_acceleration(
@@ -295,6 +309,13 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
         c_dt = jnp.maximum(c, jnp.sqrt(jnp.maximum(pres, 0.0) / rho))
     limit = _dt_limit(scene, h[:nr], c_dt[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
+    hmin = jnp.min(jnp.where(p.mobile[:nr], h[:nr], jnp.inf))
+    if scene.laminar:  # explicit viscous diffusion: dt <= h^2 / (8 nu)
+        limit = jnp.minimum(limit, hmin**2 / (8 * jnp.maximum(jnp.max(nu), 1e-300)))
+    if scene.surface_tension:  # capillary waves: dt <= 0.25 sqrt(rho h^3 / (2 pi sigma))
+        rmin = jnp.min(jnp.where(p.mobile[:nr], rho[:nr], jnp.inf))
+        cap = 0.25 * jnp.sqrt(rmin * hmin**3 / (2 * jnp.pi * jnp.maximum(params.sigma, 1e-300)))
+        limit = jnp.minimum(limit, cap)
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
     return Forces(
         pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, None,
@@ -668,6 +689,17 @@ class RunResult(NamedTuple):
     reflections: int = 0  # wall crossings turned back by reflecting (ghost) walls
     rebuilds: int = 0  # neighbour-list rebuilds (2D/3D lists; the 1D list rebuilds every step)
     courant_max: float = 0.0  # largest dt / stability limit of a step taken (CFL runs: ~cfl)
+
+    def speed(self, n: int) -> dict:
+        """steps, compile_s, wall_s, s_per_step, particle_steps_per_s (n particles), leaked."""
+        return {
+            "steps": self.steps,
+            "compile_s": self.compile_s,
+            "wall_s": self.wall_s,
+            "s_per_step": self.wall_s / max(self.steps, 1),
+            "particle_steps_per_s": n * self.steps / max(self.wall_s, 1e-12),
+            "leaked": self.leaked,
+        }
 
 
 def regrow(scene: Scene, search, p: Particles, nbrs):

@@ -379,3 +379,43 @@ def layers_figure(out, cfg, fr: dict, rows: list[dict], name: str = "layers") ->
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def bubble_figure(out, cfg, frames: list[dict], rows: list[dict], name: str | None = None) -> Path:
+    """The bubble's particles at a few times, and its centroid, rise velocity and
+    circularity against time with the benchmark's reference values marked."""
+    from .scenes.bubble import reference
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 4, figsize=(16, 4.4), constrained_layout=True)
+    picks = np.unique(np.linspace(0, len(frames) - 1, 4).astype(int))
+    for k in picks:
+        fr = frames[k]
+        light = fr["phase"] == 1
+        ax[0].plot(fr["x"][light, 0], fr["x"][light, 1], ".", ms=1.5, label=f"t = {fr['t']:.2f}")
+    ax[0].set(aspect="equal", xlim=(0, 1), ylim=(0, 2), xlabel="x", ylabel="y",
+              title=f"Hysing case {cfg.case}, {cfg.n} across")  # fmt: skip
+    ax[0].legend(fontsize=7, markerscale=4)
+    t = [r["t"] for r in rows]
+    refs = reference(cfg.case)
+    key_v = "V_c_max" if cfg.case == 1 else "V_c_max1"
+    for i, (q, label) in enumerate((("y_c", "centroid y_c"), ("V_c", "rise velocity V_c"),
+                                    ("circularity", "circularity")), start=1):  # fmt: skip
+        ax[i].plot(t, [r[q] for r in rows], "-", label="SPH")
+        for j, (group, ref) in enumerate(refs.items()):
+            mark = "xo+"[j % 3]
+            if q == "y_c":
+                ax[i].plot(3.0, ref["y_c_t3"], mark, color="k", label=group.split(" (")[0])
+            elif q == "V_c":
+                ax[i].plot(ref["t_" + key_v], ref[key_v], mark, color="k",
+                           label=group.split(" (")[0])  # fmt: skip
+            elif cfg.case == 1:
+                ax[i].plot(ref["t_c_min"], ref["c_min"], mark, color="k",
+                           label=group.split(" (")[0])  # fmt: skip
+        ax[i].set(xlabel="t", ylabel=label)
+        ax[i].legend(fontsize=7)
+    path = out / f"{name or f'bubble_case{cfg.case}'}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

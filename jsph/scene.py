@@ -45,12 +45,15 @@ class Scene:
     cfl : Courant number of the CFL rule.
     walls : wall surfaces and treatments (``jsph.boundaries.Walls``), or None.
     gravity : a constant body force per unit mass, one component per axis.
-    laminar : Morris's laminar viscosity with ``Params.nu`` (``physics.laminar_viscosity``);
+    laminar : Morris's laminar viscosity with ``Params.nu`` (``physics.laminar_viscosity``;
+        with phases ``nu`` holds one value per phase, ``physics.interface_viscosity``);
         barotropic scenes only (its heating is not in the energy equation).
     delta_sph : Molteni & Colagrossi's density diffusion with ``Params.delta``
         (``physics.density_diffusion``); needs continuity density.
     penalty : the interface penalty force between phases (``physics.penalty_acceleration``,
         strength ``Params.phase_d`` and range ``Params.phase_r0``; exponents ``penalty_n``).
+    surface_tension : Brackbill's continuum surface force at the interface of two phases
+        (``physics.surface_tension_acceleration``, coefficient ``Params.sigma``).
     block_rows : evaluate the pair sums in blocks of this many rows (``integrate.blocked``
         says which scenes can), or None for whole [R, K] arrays.
     """
@@ -76,6 +79,7 @@ class Scene:
     delta_sph: bool = False  # density diffusion in the continuity equation (Params.delta)
     penalty: bool = False  # the interface penalty force between phases (Params.phase_d)
     penalty_n: tuple[int, int] = (12, 4)  # its exponents n1 > n2, as in eq. (12)
+    surface_tension: bool = False  # continuum surface force between two phases (Params.sigma)
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):
@@ -107,6 +111,8 @@ class Scene:
                     "a scene of several phases needs density='continuity', energy=False and "
                     "h_mode='constant' (barotropic phases, the volume forms)"
                 )
+        if self.surface_tension and not (isinstance(self.eos, Phases) and len(self.eos.eoses) == 2):
+            raise ValueError("surface_tension=True needs eos=Phases(...) of two phases")
         if self.penalty and not isinstance(self.eos, Phases):
             raise ValueError("penalty=True is a force between phases: it needs eos=Phases(...)")
         if not self.penalty_n[0] > self.penalty_n[1]:

@@ -134,7 +134,8 @@ class Params(NamedTuple):
     alpha_min, av_decay : floor and decay constant of the viscosity switch (used only by
         scenes that turn it on; ``alpha`` is then its ceiling).
     nu : kinematic viscosity of the laminar term (scenes with ``laminar``), e.g. 1e-6 m^2/s
-        for water.
+        for water; in a scene of phases, one value per phase.
+    sigma : surface tension coefficient (scenes with ``surface_tension``).
     delta : coefficient of the density diffusion (scenes with ``delta_sph``; 0.1 is usual).
     phase_d, phase_r0 : strength and range of the interface penalty force (scenes with
         ``penalty``), as D and r0 of eq. (12).
@@ -151,4 +152,5 @@ class Params(NamedTuple):
     nu: Array | float = 0.0
     delta: Array | float = 0.1
     phase_d: Array | float = 0.0
+    sigma: Array | float = 0.0
     phase_r0: Array | float = 0.0

@@ -123,3 +123,101 @@ def test_layers_cli_json(tmp_path):
         assert sorted(set(f["phase"][()])) == [0, 1]
     bad = run_cli("layers", "--rho-gas=2000", "--quiet")
     assert bad.returncode == 2 and "the gas must be lighter" in bad.stderr
+
+
+def _near_pairs(x, h):
+    """Pairs within the cubic spline's support, by brute force."""
+    from jsph import kernels
+
+    kern = kernels.CubicSpline()
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    near = (d < kern.support * h) & (d > 0)
+    idx = np.full((len(x), near.sum(1).max()), len(x))
+    for a in range(len(x)):
+        js = np.nonzero(near[a])[0]
+        idx[a, : len(js)] = js
+    return physics.geometry(jnp.asarray(x), jnp.full(len(x), h), jnp.asarray(idx), kern, 2)
+
+
+def test_curvature_of_a_circle_is_one_over_its_radius():
+    """The gradient of the smoothed colour of a disc of radius R = 0.3 (spacing 0.02) points
+    inwards and the curvature there is 1/R within 5 % (measured +3.6 %; the operator alone,
+    given exact normals, +0.03 %), zero far from the interface."""
+    s, big_r = 0.02, 0.3
+    g = (np.arange(40) + 0.5) * s - 0.4
+    x = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    colour = jnp.asarray((np.linalg.norm(x, axis=1) < big_r).astype(float))
+    pairs = _near_pairs(x, 1.2 * s)
+    m, rho, h = jnp.full(len(x), s * s), jnp.ones(len(x)), jnp.full(len(x), 1.2 * s)
+    from jsph import kernels
+
+    smooth = physics.smoothed_colour(pairs, m, rho, colour, h, kernels.CubicSpline(), 2)
+    n = physics.colour_gradient(pairs, m, rho, smooth)
+    kappa = np.asarray(physics.curvature(pairs, m, rho, n, h, 2))
+    r = np.linalg.norm(x, axis=1)
+    band = np.abs(r - big_r) < 0.5 * s + 1e-12
+    ring = np.abs(r - big_r) < 1.5 * s
+    assert np.mean(kappa[band]) == pytest.approx(1 / big_r, rel=0.05)
+    assert np.all(np.sum(np.asarray(n)[ring] * x[ring], axis=1) < 0)  # inward
+    assert np.all(kappa[r < big_r - 3 * s] == 0) and np.all(kappa[r > big_r + 3 * s] == 0)
+
+
+def test_interface_viscosity_with_one_fluid_is_morris():
+    s = 0.1
+    g = (np.arange(10) + 0.5) * s
+    x = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    pairs = _near_pairs(x, 1.2 * s)
+    rho = jnp.full(len(x), 1000.0)
+    m = rho * s * s
+    v = jnp.asarray(np.stack([x[:, 1] ** 2, np.sin(x[:, 0])], -1))
+    nu = 1e-3
+    a = physics.interface_viscosity(pairs, m, rho, v, rho * nu)
+    b = physics.laminar_viscosity(pairs, m, rho, v, nu)
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-15)
+
+
+def test_no_slip_images_reverse_the_whole_velocity():
+    from jsph.boundaries import Plane, Walls, images
+
+    walls = Walls(surfaces=(Plane(1, 0.0, 1, no_slip=True), Plane(0, 0.0, 1)), ghost=True,
+                  ghost_capacity=1, ghost_reach=1.0)  # fmt: skip
+    x = jnp.array([[0.3, 0.2]])
+    v = jnp.array([[1.0, 2.0]])
+    src = jnp.zeros(walls.n_ghost, jnp.int32)
+    gx, gv = images(walls, x, v, src)
+    kinds = [combo for combo, _, _ in walls.slots()]
+    got = {c: (np.asarray(gx)[i], np.asarray(gv)[i]) for i, c in enumerate(kinds)}
+    np.testing.assert_allclose(got[(0,)][1], [-1.0, -2.0])  # the no-slip floor
+    np.testing.assert_allclose(got[(1,)][1], [-1.0, 2.0])  # the free-slip side
+    _, gn = images(walls, x, v, src, velocity=False)  # a normal vector mirrors geometrically
+    np.testing.assert_allclose(np.asarray(gn)[0], [1.0, -2.0])
+
+
+def test_bubble_starts_to_rise_and_stays_whole():
+    """Hysing case 1 at 16 across to t = 0.3: the bubble rises (V_c > 0 and growing), keeps
+    its area within 0.5 %, no particle crosses into the other fluid, nothing leaks.
+    (The full case, 40 across to t = 3, is in experiments/two_phase.py.)"""
+    from jsph.scenes import bubble
+
+    res = bubble.run(bubble.Bubble(n=16, t_end=0.3, frames=4))
+    assert res["leaked"] == 0 and res["interpenetrated"] == 0
+    assert res["area_change"] < 0.005
+    v = [r["V_c"] for r in res["rows"]]
+    assert 0 < v[1] < v[2] < v[3] < 0.25
+    assert res["rows"][-1]["y_c"] > 0.5
+
+
+def test_bubble_cli_json(tmp_path):
+    import json
+
+    from test_cli import run_cli
+
+    r = run_cli("bubble", "--n=8", "--t-end=0.05", "--json", "--quiet", f"--out={tmp_path}")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("n_particles", "leaked", "interpenetrated", "s_per_step", "comparison"):
+        assert key in out
+    assert out["n_particles"] == 128 and out["leaked"] == 0
+    assert (tmp_path / "bubble_case1.png").is_file() and (tmp_path / "bubble_case1.xdmf").is_file()
+    bad = run_cli("bubble", "--case=3", "--quiet")
+    assert bad.returncode == 2 and "case must be 1 or 2" in bad.stderr

@@ -140,11 +140,7 @@ def run(cfg: DamBreak = DamBreak(), *, out=None, progress=None) -> dict:
     summary = {
         "n": cfg.n,
         "n_particles": p.n,
-        "steps": res.steps,
-        "wall_s": res.wall_s,
-        "s_per_step": res.wall_s / max(res.steps, 1),
-        "particle_steps_per_s": p.n * res.steps / max(res.wall_s, 1e-12),
-        "leaked": res.leaked,
+        **res.speed(p.n),
         "a": cfg.a,
         "T": T.tolist(),
         "Z": Z.tolist(),

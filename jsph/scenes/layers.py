@@ -174,8 +174,11 @@ def build(cfg: Layers):
     return scene, particles, params, search
 
 
-def interpenetrated(x: np.ndarray, phase: np.ndarray, radius: float) -> int:
-    """Particles with more neighbours (within ``radius``) of other phases than of their own."""
+def interpenetrated(x: np.ndarray, phase: np.ndarray, radius: float, share: float = 0.75) -> int:
+    """Particles of which more than ``share`` of the neighbours within ``radius`` belong to
+    other phases: particles that crossed into another fluid.  (A particle on a curved
+    interface can have over half of its neighbours in the other fluid, as on the staircase
+    of a lattice circle 5 spacings in radius, hence 0.75, not 0.5.)"""
     from scipy.spatial import cKDTree
 
     pairs = cKDTree(x).query_pairs(radius, output_type="ndarray")
@@ -186,7 +189,7 @@ def interpenetrated(x: np.ndarray, phase: np.ndarray, radius: float) -> int:
     n = len(x)
     n_other = np.bincount(a, other, n) + np.bincount(b, other, n)
     n_all = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
-    return int(np.sum(n_other > n_all - n_other))
+    return int(np.sum(n_other > share * n_all))
 
 
 def _interface(cfg: Layers, fr: dict) -> tuple[float, float]:
@@ -235,11 +238,7 @@ def run(cfg: Layers = Layers(), *, out=None, progress=None) -> dict:
         "n_particles": p.n,
         "n_water": int(np.sum(np.asarray(p.phase) == WATER)),
         "n_gas": int(np.sum(np.asarray(p.phase) == GAS)),
-        "steps": res.steps,
-        "wall_s": res.wall_s,
-        "s_per_step": res.wall_s / max(res.steps, 1),
-        "particle_steps_per_s": p.n * res.steps / max(res.wall_s, 1e-12),
-        "leaked": res.leaked,
+        **res.speed(p.n),
         "interpenetrated": max(r["interpenetrated"] for r in rows),
         "interface_drift": max(abs(r["interface"] - rows[0]["interface"]) for r in rows),
         "pressure_error": max(r["p_err"] for r in rows[1:]),

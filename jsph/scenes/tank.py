@@ -215,10 +215,7 @@ def run(cfg: Tank = Tank(), *, out=None, progress=None) -> dict:
         rows.append({"t": fr["t"], "p_err": pressure_error(cfg, fr), "kinetic": ke})
     summary = {
         "n_particles": p.n,
-        "steps": res.steps,
-        "wall_s": res.wall_s,
-        "s_per_step": res.wall_s / max(res.steps, 1),
-        "leaked": res.leaked,
+        **res.speed(p.n),
         "rows": rows,
         "pressure_error": max(r["p_err"] for r in rows[1:]),
         # the column rings in its quarter-wave acoustic mode (period 4 H / c0): the error of
@@ -228,7 +225,6 @@ def run(cfg: Tank = Tank(), *, out=None, progress=None) -> dict:
         "config": dataclasses.asdict(cfg),
         "total_s": time.perf_counter() - t0,
         "sound_crossings": cfg.t_end * cfg.c0 / cfg.height,
-        "particle_steps_per_s": p.n * res.steps / max(res.wall_s, 1e-12),
     }
     if out is not None:
         summary["files"] = {

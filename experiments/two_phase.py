@@ -1,0 +1,94 @@
+"""Two phases: water under steam or air at rest, and Hysing et al.'s rising bubble (case 1).
+
+Layers: 20 x 20 in a closed box to t = 2 s at 1000:5 (saturated steam at 10 bar) and
+1000:1 (air): interpenetrated, interface drift, water pressure error, leaked.  Bubble:
+case 1 at 20 and 40 particles across to t = 3: V_c max and its time, circularity min,
+y_c(3), each against the benchmark's TP2D row; interpenetrated, area change, leaked.
+Every row records steps, wall time and particle-steps per second.  Outputs:
+``experiments/results/two_phase.{csv,md}`` (rewritten after every row) and the figures
+under ``experiments/results/two_phase/``.
+
+    python experiments/two_phase.py           # about 15 min on 2 cores
+    python experiments/two_phase.py --quick   # the small rows only
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+from jsph.scenes import bubble, layers  # noqa: E402
+
+OUT = Path(__file__).parent / "results"
+COLUMNS = (
+    "scene", "n", "n_particles", "measure", "sph", "reference", "error", "interpenetrated",
+    "leaked", "steps", "wall_s", "particle_steps_per_s",
+)  # fmt: skip
+
+
+def _write(rows: list[dict]) -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    with open(OUT / "two_phase.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for r in rows:
+        cells = [f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k]) for k in COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+    (OUT / "two_phase.md").write_text("\n".join(lines) + "\n")
+
+
+def _common(res: dict, scene: str, n: int) -> dict:
+    return {
+        "scene": scene, "n": n, "n_particles": res["n_particles"],
+        "interpenetrated": res["interpenetrated"], "leaked": res["leaked"],
+        "steps": res["steps"], "wall_s": res["wall_s"],
+        "particle_steps_per_s": res["particle_steps_per_s"],
+    }  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    figs = OUT / "two_phase"
+    rows: list[dict] = []
+    for rho_gas in (5.0, 1.0):
+        cfg = layers.Layers(n=20, rho_gas=rho_gas, t_end=0.5 if args.quick else 2.0)
+        res = layers.run(cfg, out=figs / f"layers_1000_{rho_gas:g}")
+        base = _common(res, f"layers 1000:{rho_gas:g}", 20)
+        rows.append(
+            base
+            | {
+                "measure": "water pressure error (max over frames)",
+                "sph": res["pressure_error"],
+                "reference": 0.0,
+                "error": "-",
+            }
+        )
+        rows.append(base | {"measure": "interface drift (m)", "sph": res["interface_drift"],
+                            "reference": 0.0, "error": "-"})  # fmt: skip
+        print(rows[-1], flush=True)
+        _write(rows)
+    for n in (20,) if args.quick else (20, 40):
+        res = bubble.run(bubble.Bubble(n=n), out=figs / f"bubble_case1_n{n}")
+        sph = res["comparison"]["sph"]
+        ref = next(iter(bubble.reference(1).values()))  # TP2D, finest grid
+        base = _common(res, "bubble case 1", n)
+        for key in ("V_c_max", "t_V_c_max", "c_min", "t_c_min", "y_c_t3"):
+            rows.append(base | {"measure": key, "sph": sph[key], "reference": ref[key],
+                                "error": f"{100 * (sph[key] / ref[key] - 1):+.1f} %"})  # fmt: skip
+        rows.append(base | {"measure": "bubble area change (max)", "sph": res["area_change"],
+                            "reference": 0.0, "error": "-"})  # fmt: skip
+        print(rows[-6:], flush=True)
+        _write(rows)
+
+
+if __name__ == "__main__":
+    main()
