@@ -52,13 +52,18 @@ class Plane:
     """The plane x[axis] = position; the fluid lies on the side ``side`` (+1 above, -1 below).
 
     ``no_slip``: its ghost images carry -v (the wall holds the fluid), not the free-slip
-    mirror that reverses only the normal velocity.
+    mirror that reverses only the normal velocity.  ``period``: the plane is not a wall but
+    one end of a periodic axis of that length: its images are the particles near it shifted
+    by ``side * period`` (unchanged velocities), and a particle that crosses it re-enters at
+    the other end (not a leak).  Give both ends, e.g. ``Plane(0, 0, 1, period=L)`` and
+    ``Plane(0, L, -1, period=L)``.
     """
 
     axis: int
     position: float
     side: int = 1
     no_slip: bool = False
+    period: float | None = None
 
     def distance(self, x):
         """Signed distance into the fluid (negative beyond the wall)."""
@@ -119,6 +124,13 @@ class Walls:
             raise ValueError(f"eq. (12) needs n1 > n2, got n1={self.n1}, n2={self.n2}")
         if self.ghost and not self.ghost_reach > 0:
             raise ValueError("ghost walls need ghost_reach > 0")
+        for i, surf in enumerate(self.surfaces):
+            if isinstance(surf, Plane) and surf.period is not None:
+                if not (self.ghost and surf.period > 0 and i in self.reflect):
+                    raise ValueError(
+                        "a periodic end needs ghost=True (its images), a positive period and "
+                        "to be in reflect (to wrap crossing particles)"
+                    )
         if isinstance(self.ghost_capacity, tuple) and self.ghost:
             if len(self.ghost_capacity) != len(self.image_types):
                 raise ValueError(
@@ -178,6 +190,9 @@ class Walls:
 
 def _reflect(surface, x, v):
     """Mirror positions and velocities across one surface."""
+    if isinstance(surface, Plane) and surface.period is not None:  # a periodic end
+        k = surface.axis
+        return x.at[..., k].add(surface.side * surface.period), v
     if isinstance(surface, Plane):
         k = surface.axis
         x = x.at[..., k].set(2 * surface.position - x[..., k])
@@ -358,7 +373,8 @@ def lj_acceleration(pairs_dx, pairs_r, wall_pair, d_strength, r0, n1: int, n2: i
 
 
 def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array, Array, Array]:
-    """Specular reflection of the fluid particles beyond a surface; also returns how many."""
+    """Specular reflection of the fluid particles beyond a surface (wrapping at a periodic
+    end); also returns how many were reflected (wraps not counted)."""
     count = jnp.asarray(0, jnp.int32)
     for i in walls.reflect:
         s = walls.surfaces[i]
@@ -366,15 +382,21 @@ def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array,
         rx, rv = _reflect(s, x, v)
         x = jnp.where(beyond[:, None], rx, x)
         v = jnp.where(beyond[:, None], rv, v)
-        count = count + jnp.sum(beyond).astype(jnp.int32)
+        if not _periodic(s):
+            count = count + jnp.sum(beyond).astype(jnp.int32)
     return x, v, count
+
+
+def _periodic(surface) -> bool:
+    return isinstance(surface, Plane) and surface.period is not None
 
 
 def beyond(walls: Walls, x: Array) -> Array:
     """Boolean per point: beyond some wall surface (pure ``jnp``)."""
     out = jnp.zeros(x.shape[0], bool)
     for s in walls.surfaces:
-        out = out | (s.distance(x) < 0)
+        if not _periodic(s):  # beyond a periodic end is the other end, not outside
+            out = out | (s.distance(x) < 0)
     return out
 
 

@@ -715,6 +715,34 @@ def cmd_bubble(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_channel(args: argparse.Namespace) -> int:
+    dtype = _precision(args)
+    from .scenes import channel
+
+    cfg = channel.Channel(n=args.n, t_end=args.t_end, drive=args.drive, dtype=dtype)
+    cfg.validate()
+    res = _with_progress(args, "channel", lambda bar: channel.run(cfg, out=args.out, progress=bar))
+    print(
+        f"stratified water-steam channel: {res['n_particles']} particles, {res['steps']} steps "
+        f"to t = {cfg.t_end:g} s; {res['s_per_step'] * 1e3:.2f} ms/step "
+        f"({res['particle_steps_per_s']:.3g} particle-steps/s); leaked {res['leaked']}, "
+        f"interpenetrated {res['interpenetrated']}"
+    )
+    print(
+        f"flow rate per unit width: water {res['q_water']:.4g} (exact {res['q_water_exact']:.4g}), "
+        f"steam {res['q_steam']:.4g} (exact {res['q_steam_exact']:.4g}) m^2/s; "
+        f"largest |u - u_exact| / max u_exact: {100 * res['profile_error']:.1f} %"
+    )
+    lm = res["lockhart_martinelli"]
+    print(
+        f"imposed -dp/dx = {cfg.drive:g} Pa/m; Lockhart-Martinelli (laminar-laminar, C = 5) for "
+        f"these flow rates: {lm['G_LM']:.4g} Pa/m (X = {lm['X']:.3g}), "
+        f"{res['lm_over_drive']:.2f} x the imposed gradient"
+    )
+    _print_files_and_json(args, res)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -820,6 +848,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=0.0, help="artificial viscosity alpha (0)")
     _add_run_options(p)
     p.set_defaults(func=cmd_bubble)
+    p = sub.add_parser("channel", help="stratified water-steam flow in a periodic channel")
+    p.add_argument("--n", type=int, default=20, help="particles across the channel (20)")
+    p.add_argument("--t-end", type=float, default=6.0, help="end time in s (6)")
+    p.add_argument("--drive", type=float, default=80.0, help="imposed -dp/dx in Pa/m (80)")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_channel)
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
     p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
     p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")

@@ -210,6 +210,9 @@ def state_columns(scene: Scene, p: Particles, cols, xa: Array, pres: Array, rho:
         return pc, rc
     n = p.n
     g = _gravity(scene, xa.dtype)
+    for s in walls.surfaces:  # a periodic image is the same fluid, at the same pressure
+        if getattr(s, "period", None) is not None:
+            g = g.at[s.axis].set(0.0)
     lift = jnp.sum((xa[n:] - cols(p.x)[n:]) * g, axis=-1)
     return jnp.concatenate([pc[:n], pc[n:] + rc[n:] * lift]), rc
 
@@ -304,6 +307,8 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         acc = acc + bd.lj_acceleration(
             pairs.dx, pairs.r, wall_pair, params.wall_d, params.wall_r0, walls.n1, walls.n2
         )
+    if scene.drive is not None:  # an imposed -grad p: G / rho_a on every particle
+        acc = acc + jnp.asarray(scene.drive, acc.dtype) / rho[:nr, None]
     dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
     c_dt = c
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
@@ -338,6 +343,7 @@ def blocked(scene: Scene) -> bool:
         and scene.density == "summation"
         and scene.h_mode != "gradh"
         and not (scene.switch or scene.conductivity or scene.laminar)
+        and scene.drive is None
     )
 
 

@@ -419,3 +419,32 @@ def bubble_figure(out, cfg, frames: list[dict], rows: list[dict], name: str | No
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def channel_figure(out, cfg, fr: dict, summary: dict, name: str = "channel") -> Path:
+    """The channel's particles by phase, and the velocity profile against the exact one."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
+    x, ph = fr["x"], fr["phase"]
+    sc = ax[0].scatter(x[:, 0], x[:, 1], c=fr["v"][:, 0], s=8, cmap="viridis",
+                       marker="o", rasterized=True)  # fmt: skip
+    ax[0].plot(x[ph == 1, 0], x[ph == 1, 1], "k.", ms=1, label="steam")
+    fig.colorbar(sc, ax=ax[0], label="u (m/s)")
+    ax[0].set(aspect="equal", xlabel="x (m)", ylabel="y (m)", title=f"t = {fr['t']:.2f} s")
+    ax[0].legend(fontsize=7, loc="upper right")
+    pr = summary["profile"]
+    yy = np.linspace(0, cfg.height, 200)
+    from .scenes.channel import exact_profile
+
+    ax[1].plot(exact_profile(cfg, yy), yy, "k-", lw=1, label="exact (two-layer Poiseuille)")
+    ax[1].plot(pr["u"], pr["y"], "o", ms=4, label="SPH, row means")
+    ax[1].axhline(cfg.depth, color="0.6", ls="--", lw=1, label="interface")
+    lm = summary["lockhart_martinelli"]
+    title = f"G = {cfg.drive:g} Pa/m; Lockhart-Martinelli: {lm['G_LM']:.3g} Pa/m"
+    ax[1].set(xlabel="u (m/s)", ylabel="y (m)", title=title)
+    ax[1].legend(fontsize=7)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -45,6 +45,9 @@ class Scene:
     cfl : Courant number of the CFL rule.
     walls : wall surfaces and treatments (``jsph.boundaries.Walls``), or None.
     gravity : a constant body force per unit mass, one component per axis.
+    drive : an imposed uniform pressure gradient G = -grad p (force per unit volume, one
+        component per axis): particle a accelerates by G / rho_a, so a light phase is
+        driven harder than a heavy one, as by a real pressure drop along a pipe.
     laminar : Morris's laminar viscosity with ``Params.nu`` (``physics.laminar_viscosity``;
         with phases ``nu`` holds one value per phase, ``physics.interface_viscosity``);
         barotropic scenes only (its heating is not in the energy equation).
@@ -80,6 +83,7 @@ class Scene:
     penalty: bool = False  # the interface penalty force between phases (Params.phase_d)
     penalty_n: tuple[int, int] = (12, 4)  # its exponents n1 > n2, as in eq. (12)
     surface_tension: bool = False  # continuum surface force between two phases (Params.sigma)
+    drive: tuple[float, ...] | None = None  # an imposed uniform -grad p (Pa/m), per axis
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):
@@ -98,6 +102,8 @@ class Scene:
             raise ValueError(f"h_max must be positive, got h_max={self.h_max}")
         if self.gravity is not None and len(self.gravity) != self.dim:
             raise ValueError(f"gravity needs {self.dim} components, got {self.gravity}")
+        if self.drive is not None and len(self.drive) != self.dim:
+            raise ValueError(f"drive needs {self.dim} components, got {self.drive}")
         if self.block_rows is not None and not self.block_rows >= 1:
             raise ValueError(f"block_rows must be a positive count, got {self.block_rows}")
         if self.laminar and self.energy:
