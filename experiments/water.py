@@ -34,7 +34,7 @@ SCHEMES = {
     "alpha 0.1 + delta 0.1": {"delta": 0.1},
     "alpha 0.02 + delta 0.1 + nu 1e-6": {"alpha": 0.02, "delta": 0.1, "nu": 1e-6},
 }
-TANKS = ((2, 20, 0.5), (3, 10, 0.3))  # (dim, particles across, t_end in s)
+TANKS = ((2, 20, 0.5), (3, 16, 0.5))  # (dim, particles across, t_end in s), settled 0.2 s
 DAMS = (20, 40)
 COLUMNS = (
     "scene", "n", "n_particles", "scheme", "error", "error_2", "kinetic_max", "leaked",

@@ -584,12 +584,16 @@ def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
     from .scenes import tank
 
     if cfg is None:
-        cfg = tank.Tank(n=args.n, t_end=args.t_end, alpha=args.alpha, dim=args.dim, dtype=dtype)
+        cfg = tank.Tank(
+            n=args.n, t_end=args.t_end, alpha=args.alpha, dim=args.dim, settle=args.settle,
+            dtype=dtype,
+        )  # fmt: skip
     cfg.validate()
     res = _with_progress(args, "hydrostatic", lambda bar: tank.run(cfg, out=args.out, progress=bar))
     print(
-        f"hydrostatic tank, {cfg.dim}D: {res['n_particles']} particles, {res['steps']} steps to "
-        f"t = {cfg.t_end:g} s ({res['sound_crossings']:.0f} sound crossings); "
+        f"hydrostatic tank, {cfg.dim}D: {res['n_particles']} particles, settled {cfg.settle:g} s, "
+        f"then {res['steps']} steps to t = {cfg.t_end:g} s ({res['sound_crossings']:.0f} sound "
+        "crossings); "
         f"{res['s_per_step'] * 1e3:.2f} ms/step ({res['particle_steps_per_s']:.3g} "
         f"particle-steps/s); leaked {res['leaked']}"
     )
@@ -824,6 +828,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, default=0.5, help="end time in s (0.5)")
     p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
     p.add_argument("--dim", type=int, default=2, help="2 or 3 (3: a cubic tank)")
+    p.add_argument("--settle", type=float, default=0.2,
+                   help="seconds of damped settling before the measured run (0.2)")  # fmt: skip
     _add_run_options(p)
     p.set_defaults(func=cmd_hydrostatic)
     p = sub.add_parser("dam-break", help="2D dam break against Martin & Moyce, Koshizuka & Oka")

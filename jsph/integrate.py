@@ -309,6 +309,8 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         )
     if scene.drive is not None:  # an imposed -grad p: G / rho_a on every particle
         acc = acc + jnp.asarray(scene.drive, acc.dtype) / rho[:nr, None]
+    if scene.damping is not None:  # settling: -v / tau
+        acc = acc - p.v[:nr] / scene.damping
     dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
     c_dt = c
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
@@ -344,6 +346,7 @@ def blocked(scene: Scene) -> bool:
         and scene.h_mode != "gradh"
         and not (scene.switch or scene.conductivity or scene.laminar)
         and scene.drive is None
+        and scene.damping is None
     )
 
 

@@ -45,6 +45,8 @@ class Scene:
     cfl : Courant number of the CFL rule.
     walls : wall surfaces and treatments (``jsph.boundaries.Walls``), or None.
     gravity : a constant body force per unit mass, one component per axis.
+    damping : a relaxation time tau: every particle also accelerates by -v / tau.  For
+        settling a scene into its discrete equilibrium before a measured run, never in one.
     drive : an imposed uniform pressure gradient G = -grad p (force per unit volume, one
         component per axis): particle a accelerates by G / rho_a, so a light phase is
         driven harder than a heavy one, as by a real pressure drop along a pipe.
@@ -84,6 +86,7 @@ class Scene:
     penalty_n: tuple[int, int] = (12, 4)  # its exponents n1 > n2, as in eq. (12)
     surface_tension: bool = False  # continuum surface force between two phases (Params.sigma)
     drive: tuple[float, ...] | None = None  # an imposed uniform -grad p (Pa/m), per axis
+    damping: float | None = None  # relaxation time tau of a -v / tau damping (settling runs)
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):
@@ -102,6 +105,8 @@ class Scene:
             raise ValueError(f"h_max must be positive, got h_max={self.h_max}")
         if self.gravity is not None and len(self.gravity) != self.dim:
             raise ValueError(f"gravity needs {self.dim} components, got {self.gravity}")
+        if self.damping is not None and not self.damping > 0:
+            raise ValueError(f"damping must be a positive time, got {self.damping}")
         if self.drive is not None and len(self.drive) != self.dim:
             raise ValueError(f"drive needs {self.dim} components, got {self.drive}")
         if self.block_rows is not None and not self.block_rows >= 1:

@@ -33,7 +33,7 @@ def test_small_tank_stays_hydrostatic():
     rho0 g H of rho0 g (H - y), nothing leaks, the kinetic energy stays a tiny fraction of
     the potential energy.  Measured: 1.7-1.9 % at 16 x 16 (12 x 12: 2.9-3.5 %; 20 x 20 to
     t = 0.5 s: 1.1-1.7 %), kinetic energy <= 2.6e-3 J against 4905 J potential."""
-    cfg = tank.Tank(n=16, t_end=0.2, frames=5)
+    cfg = tank.Tank(n=16, t_end=0.2, frames=5, settle=0.0)
     res = tank.run(cfg)
     assert res["leaked"] == 0
     potential = cfg.rho0 * cfg.g * cfg.height**2 * cfg.width / 2
@@ -47,7 +47,7 @@ def test_small_tank_stays_hydrostatic():
 def test_hydrostatic_cli_json(tmp_path):
     import json
 
-    r = run_cli("hydrostatic", "--n=10", "--t-end=0.05", "--json", "--quiet")
+    r = run_cli("hydrostatic", "--n=10", "--t-end=0.05", "--settle=0.05", "--json", "--quiet")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("n_particles", "leaked", "s_per_step", "pressure_error", "rows"):
@@ -224,13 +224,24 @@ def test_small_3d_tank_stays_hydrostatic():
     (period 4 H / c0), so the instantaneous interior error peaks at 2.4 % of rho0 g H
     (measured; 4.7 % before the ghost images carried the hydrostatic pressure), while the
     state averaged over the second half is within 1.1 %."""
-    cfg = tank.Tank(dim=3, n=10, t_end=0.2, frames=8)
+    cfg = tank.Tank(dim=3, n=10, t_end=0.2, frames=8, settle=0.0)
     res = tank.run(cfg)
     assert res["leaked"] == 0 and res["n_particles"] == 1000
     assert res["pressure_error"] < 0.03
     assert res["pressure_error_time_mean"] < 0.015
     potential = cfg.rho0 * cfg.g * cfg.height**2 * cfg.width**2 / 2
     assert max(r["kinetic"] for r in res["rows"]) < 1e-5 * potential
+
+
+def test_settled_3d_tank_is_within_2_percent_at_every_frame():
+    """After 0.2 s of damped settling the 3D tank no longer rings: 12^3 for 0.5 s (22 sound
+    crossings), every frame within 2 % of rho0 g H (measured 1.23-1.24 %; 16^3: 1.23 %),
+    the kinetic energy tiny (2e-8 J), nothing leaked."""
+    cfg = tank.Tank(dim=3, n=12, t_end=0.5, frames=6, settle=0.2)
+    res = tank.run(cfg)
+    assert res["leaked"] == 0
+    assert all(r["p_err"] < 0.02 for r in res["rows"])
+    assert max(r["kinetic"] for r in res["rows"]) < 1e-6
 
 
 def test_jsph_run_takes_a_water_scene_file(tmp_path):

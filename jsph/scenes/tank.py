@@ -3,6 +3,12 @@
 Water (Cole's EOS, eq. 13, c0 = ``c_factor`` sqrt(2 g H)) fills [0, W]^(d-1) x [0, H] on a
 square lattice; ghost walls on the sides and the bottom, the top is free (``water_box``,
 which the dam break shares).  y stands for the vertical axis, the last one.
+
+The lattice with the hydrostatic density is not the discrete equilibrium: left alone, the
+column rings in its quarter-wave acoustic mode (period 4 H / c0) at about 1.5 % of rho0 g H,
+and alpha = 0.1 damps that mode in about 10 s.  So the run first settles for ``settle``
+seconds with a damping -v / tau (tau = H / (4 c0)), then starts the measured run from rest
+at t = 0 (measured, 2D 20 x 20: largest error 1.59 % -> 0.77 %; 3D 16^3: 2.40 % -> 1.23 %).
 """
 
 from __future__ import annotations
@@ -42,9 +48,12 @@ class Tank:
     dim: int = 2
     delta: float | None = None  # density diffusion coefficient (None: off)
     nu: float | None = None  # laminar kinematic viscosity in m^2/s (None: off)
+    settle: float = 0.2  # seconds of damped settling before the measured run (0: none)
     dtype: str = "float64"
 
     def validate(self) -> None:
+        if self.settle < 0:
+            raise ValueError(f"settle must be >= 0 seconds, got {self.settle}")
         if self.dim not in (2, 3):
             raise ValueError(f"the tank is 2D or 3D, got dim={self.dim}")
         if self.n < 4:
@@ -200,6 +209,10 @@ def run(cfg: Tank = Tank(), *, out=None, progress=None) -> dict:
     """Run the tank; with ``out`` write the frames (HDF5 + XDMF) and a figure there."""
     t0 = time.perf_counter()
     scene, p, params, search = build(cfg)
+    if cfg.settle > 0:  # relax into the discrete equilibrium, v damped with tau = H / (4 c0)
+        damped = dataclasses.replace(scene, damping=cfg.height / (4 * cfg.c0))
+        p = integrate.run(damped, p, params, t_end=cfg.settle, search=search).particles
+        p = p._replace(v=p.v * 0, t=p.t * 0)
     res = integrate.run(
         scene,
         p,
