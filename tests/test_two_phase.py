@@ -221,3 +221,29 @@ def test_bubble_cli_json(tmp_path):
     assert (tmp_path / "bubble_case1.png").is_file() and (tmp_path / "bubble_case1.xdmf").is_file()
     bad = run_cli("bubble", "--case=3", "--quiet")
     assert bad.returncode == 2 and "case must be 1 or 2" in bad.stderr
+
+
+def test_penalty_strength_is_differentiable_through_a_rollout():
+    """d(kinetic energy after 30 steps)/dD of the penalty force, by jax.grad through the
+    scanned rollout, against a central difference (the force is active: r0 = 1.2 spacing,
+    so the interface neighbours at one spacing repel)."""
+    import jax
+
+    from jsph import integrate
+
+    cfg = layers.Layers(n=8, penalty=1.0)
+    scene, p, params, search = layers.build(cfg)
+    params = params._replace(phase_r0=jnp.asarray(1.2 * cfg.spacing))
+    carry = integrate.initial_carry(scene, search, p, params, t_end=1.0)
+    step = integrate.make_step(scene, search)
+
+    def kinetic(d):
+        c = integrate.scan_steps(step, carry, params._replace(phase_d=d), 30)
+        q = c.particles
+        return 0.5 * jnp.sum(q.m * jnp.sum(q.v * q.v, axis=-1))
+
+    d0 = jnp.asarray(1.0 * cfg.g * cfg.spacing)
+    grad = float(jax.jit(jax.grad(kinetic))(d0))
+    eps = 1e-4 * float(d0)
+    fd = (float(kinetic(d0 + eps)) - float(kinetic(d0 - eps))) / (2 * eps)
+    assert grad > 0 and grad == pytest.approx(fd, rel=1e-4)
