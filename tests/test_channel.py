@@ -91,13 +91,14 @@ def test_scene_drive_needs_one_component_per_axis():
 def test_stratified_channel_approaches_the_two_layer_solution():
     """Water under steam (1000:5, viscosities 100:10) driven by 80 Pa/m between no-slip
     plates, 10 particles across, to t = 6 s (about 6 of the water layer's viscous times):
-    the flow rates approach the exact two-layer Poiseuille ones from below (measured: steam
-    -4.0 %, water -17 % at 10 across; -2.5 % and -10 % at 20 across), the largest profile
-    error is under 15 % of the peak speed (7.3 %), the phases stay apart, nothing leaks."""
+    the flow rates are within 6 % of the exact two-layer Poiseuille ones (measured: water
+    +0.1 %, steam +3.9 %; at 20 across +0.4 % and -1.8 %, and +1.4 %, -0.7 % at t = 12 s),
+    the largest profile error is under 15 % of the peak speed, the phases stay apart,
+    nothing leaks."""
     res = channel.run(channel.Channel(n=10, t_end=6.0, frames=4))
     assert res["leaked"] == 0 and res["interpenetrated"] == 0
-    assert -0.08 < res["q_steam"] / res["q_steam_exact"] - 1 < 0.02
-    assert -0.25 < res["q_water"] / res["q_water_exact"] - 1 < 0.02
+    assert abs(res["q_steam"] / res["q_steam_exact"] - 1) < 0.06
+    assert abs(res["q_water"] / res["q_water_exact"] - 1) < 0.06
     assert res["profile_error"] < 0.15
     # the correlation, for the measured flow rates, asks for more than the imposed gradient
     assert res["lockhart_martinelli"]["G_LM"] > res["drive"]

@@ -4,7 +4,11 @@ A periodic section [0, L] x [0, H] of a horizontal channel between two no-slip p
 water fills the lower ``depth``, steam the rest, gravity holds them stratified, and an
 imposed pressure gradient G = -dp/dx (``Scene.drive``) drives both.  Each phase has its own
 particles, EOS (water Cole, steam the ideal gas at p_b) and viscosity (the interface forms
-of ``physics``).  Periodic ends in x (``Plane(period=L)``).
+of ``physics``).  Periodic ends in x (``Plane(period=L)``).  No density diffusion: with
+delta-SPH (0.1) the flow never settled, the water's flow rate wandering between -15 % and
+-30 % of the exact one up to t = 12 s at 10 across, against -2 % to +3 % without it
+(measured; Molteni's term diffuses the hydrostatic density gradient, which the walls'
+images, copies of their sources' density, do not carry).
 
 The laminar steady state is exact: a parabola in each layer, joined by continuity of
 velocity and of shear stress at the interface (``exact_profile``).  The run reports the
@@ -153,14 +157,13 @@ def build(cfg: Channel):
     walls = sized_for(walls, x, factor=2.0)
     scene = Scene(
         dim=2, kernel=kern, eos=phases, density="continuity", h_mode="constant",
-        energy=False, viscosity=False, laminar=True, delta_sph=True, cfl=0.3, walls=walls,
+        energy=False, viscosity=False, laminar=True, cfl=0.3, walls=walls,
         gravity=(0.0, -cfg.g), drive=(cfg.drive, 0.0),
     )  # fmt: skip
     params = Params(
         alpha=jnp.asarray(0.0, dtype),
         beta=jnp.asarray(0.0, dtype),
         nu=jnp.asarray([cfg.mu_water / cfg.rho_water, cfg.mu_steam / cfg.rho_steam], dtype),
-        delta=jnp.asarray(0.1, dtype),
     )
     return scene, particles, params, search
 
