@@ -4,7 +4,10 @@ Layers: 20 x 20 in a closed box to t = 2 s at 1000:5 (saturated steam at 10 bar)
 1000:1 (air): interpenetrated, interface drift, water pressure error, leaked.  Bubble:
 case 1 at 20 and 40 particles across to t = 3: V_c max and its time, circularity min,
 y_c(3), each against the benchmark's TP2D row; interpenetrated, area change, leaked.
-Every row records steps, wall time and particle-steps per second.  Outputs:
+Channel: stratified water-steam flow driven by 80 Pa/m at 10 and 20 across to t = 6 s:
+flow rates against the exact two-layer solution, and the Lockhart-Martinelli gradient for
+them against the imposed one.  Every row records steps, wall time and particle-steps per
+second.  Outputs:
 ``experiments/results/two_phase.{csv,md}`` (rewritten after every row) and the figures
 under ``experiments/results/two_phase/``.
 
@@ -22,7 +25,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from jsph.scenes import bubble, layers  # noqa: E402
+from jsph.scenes import bubble, channel, layers  # noqa: E402
 
 OUT = Path(__file__).parent / "results"
 COLUMNS = (
@@ -87,6 +90,19 @@ def main() -> None:
         rows.append(base | {"measure": "bubble area change (max)", "sph": res["area_change"],
                             "reference": 0.0, "error": "-"})  # fmt: skip
         print(rows[-6:], flush=True)
+        _write(rows)
+    for n in (10,) if args.quick else (10, 20):
+        res = channel.run(channel.Channel(n=n, t_end=6.0), out=figs / f"channel_n{n}")
+        base = _common(res, "channel 1000:5", n)
+        for key in ("q_water", "q_steam"):
+            ref = res[key + "_exact"]
+            rows.append(base | {"measure": f"{key} (m^2/s)", "sph": res[key], "reference": ref,
+                                "error": f"{100 * (res[key] / ref - 1):+.1f} %"})  # fmt: skip
+        lm = res["lockhart_martinelli"]["G_LM"]
+        rows.append(base | {"measure": "Lockhart-Martinelli -dp/dx (Pa/m)", "sph": lm,
+                            "reference": res["drive"],
+                            "error": f"{100 * (lm / res['drive'] - 1):+.0f} %"})  # fmt: skip
+        print(rows[-3:], flush=True)
         _write(rows)
 
 
