@@ -382,12 +382,13 @@ def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array,
         rx, rv = _reflect(s, x, v)
         x = jnp.where(beyond[:, None], rx, x)
         v = jnp.where(beyond[:, None], rv, v)
-        if not _periodic(s):
+        if not periodic(s):
             count = count + jnp.sum(beyond).astype(jnp.int32)
     return x, v, count
 
 
-def _periodic(surface) -> bool:
+def periodic(surface) -> bool:
+    """True for a plane whose far side is the other end of a periodic box."""
     return isinstance(surface, Plane) and surface.period is not None
 
 
@@ -395,7 +396,7 @@ def beyond(walls: Walls, x: Array) -> Array:
     """Boolean per point: beyond some wall surface (pure ``jnp``)."""
     out = jnp.zeros(x.shape[0], bool)
     for s in walls.surfaces:
-        if not _periodic(s):  # beyond a periodic end is the other end, not outside
+        if not periodic(s):  # beyond a periodic end is the other end, not outside
             out = out | (s.distance(x) < 0)
     return out
 

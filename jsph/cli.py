@@ -491,12 +491,17 @@ def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
     return 0
 
 
-def _precision(args: argparse.Namespace) -> str:
-    """Set JAX's precision from ``--float32`` (float64 by default); the dtype's name."""
+def _precision(source) -> str:
+    """Set JAX's precision from ``--float32`` of parsed arguments (float64 by default), or
+    from a configuration's ``dtype``; returns the dtype's name."""
     import jax
 
-    jax.config.update("jax_enable_x64", not args.float32)
-    return "float32" if args.float32 else "float64"
+    if isinstance(source, argparse.Namespace):
+        dtype = "float32" if source.float32 else "float64"
+    else:
+        dtype = source.dtype
+    jax.config.update("jax_enable_x64", dtype == "float64")
+    return dtype
 
 
 def _with_progress(args: argparse.Namespace, label: str, fn):
@@ -580,7 +585,7 @@ def cmd_blast_waves(args: argparse.Namespace) -> int:
 
 
 def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
-    dtype = _precision(args) if cfg is None else _precision_of(cfg)
+    dtype = _precision(args) if cfg is None else _precision(cfg)
     from .scenes import tank
 
     if cfg is None:
@@ -610,14 +615,6 @@ def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
     return 0
 
 
-def _precision_of(cfg) -> str:
-    """Set JAX's precision from a configuration's ``dtype``."""
-    import jax
-
-    jax.config.update("jax_enable_x64", cfg.dtype == "float64")
-    return cfg.dtype
-
-
 def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
     from .scenes import dam_break as db
 
@@ -631,7 +628,7 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
             dtype=_precision(args),
         )
     else:
-        _precision_of(cfg)
+        _precision(cfg)
         ns = (cfg.n,)
     if any(n < 4 for n in ns):
         raise CliError(f"--n: need at least 4 particles across the column, got {list(ns)}")

@@ -211,7 +211,7 @@ def state_columns(scene: Scene, p: Particles, cols, xa: Array, pres: Array, rho:
     n = p.n
     g = _gravity(scene, xa.dtype)
     for s in walls.surfaces:  # a periodic image is the same fluid, at the same pressure
-        if getattr(s, "period", None) is not None:
+        if bd.periodic(s):
             g = g.at[s.axis].set(0.0)
     lift = jnp.sum((xa[n:] - cols(p.x)[n:]) * g, axis=-1)
     return jnp.concatenate([pc[:n], pc[n:] + rc[n:] * lift]), rc
@@ -278,10 +278,12 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
             dav = jnp.where(p.mobile, _pad(rate, n), 0.0)
     if gh is not None:
         acc = physics.grad_h_momentum_rate(pairs, gh, m_cols, pc, rc, cols(omega), pi)
+    elif phases:  # pressure in the interface form; eq. (5) carries the viscosity only
+        acc = physics.interface_pressure_rate(pairs, m_cols, rc, pc)
+        if scene.viscosity:
+            acc = acc + physics.momentum_rate(pairs, m_cols, t_ab)
     else:
-        acc = physics.momentum_rate(pairs, m_cols, t_ab)  # with phases: viscosity only
-    if phases:
-        acc = acc + physics.interface_pressure_rate(pairs, m_cols, rc, pc)
+        acc = physics.momentum_rate(pairs, m_cols, t_ab)
     if scene.penalty:
         n1, n2 = scene.penalty_n
         acc = acc + physics.penalty_acceleration(
@@ -316,7 +318,8 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
         c_dt = jnp.maximum(c, jnp.sqrt(jnp.maximum(pres, 0.0) / rho))
     limit = _dt_limit(scene, h[:nr], c_dt[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
-    hmin = jnp.min(jnp.where(p.mobile[:nr], h[:nr], jnp.inf))
+    if scene.laminar or scene.surface_tension:
+        hmin = jnp.min(jnp.where(p.mobile[:nr], h[:nr], jnp.inf))
     if scene.laminar:  # explicit viscous diffusion: dt <= h^2 / (8 nu)
         limit = jnp.minimum(limit, hmin**2 / (8 * jnp.maximum(jnp.max(nu), 1e-300)))
     if scene.surface_tension:  # capillary waves: dt <= 0.25 sqrt(rho h^3 / (2 pi sigma))
@@ -339,12 +342,15 @@ def _gravity(scene: Scene, dtype):
 
 def blocked(scene: Scene) -> bool:
     """Whether ``forces`` runs in row blocks (``Scene.block_rows``) for this scene: summation
-    density and the pair-mean h, without the switch, conductivity or continuity density."""
+    density and the pair-mean h, one phase, without the switch, conductivity, laminar
+    viscosity, interface terms, drive or damping; other scenes take the unblocked path."""
     return (
         scene.block_rows is not None
         and scene.density == "summation"
         and scene.h_mode != "gradh"
+        and not isinstance(scene.eos, Phases)
         and not (scene.switch or scene.conductivity or scene.laminar)
+        and not (scene.penalty or scene.surface_tension)
         and scene.drive is None
         and scene.damping is None
     )

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jsph import integrate
-from jsph.scenes import box
+from jsph.scenes import box, layers
 
 
 @pytest.mark.parametrize("boundary, energy_form", [("ghost", "own"), ("lj+dynamic", "symmetric")])
@@ -33,5 +33,7 @@ def test_blocked_forces_match_whole_arrays(boundary, energy_form):
 def test_blocked_falls_back_where_it_does_not_apply():
     scene, *_ = box.build(dim=2, n=8)
     assert not integrate.blocked(dataclasses.replace(scene, block_rows=16, switch=True))
+    two = layers.build(layers.Layers(n=8))[0]  # two phases: the interface pressure form
+    assert not integrate.blocked(dataclasses.replace(two, block_rows=16))
     with pytest.raises(ValueError, match="block_rows must be a positive count"):
         dataclasses.replace(scene, block_rows=0)
