@@ -9,7 +9,8 @@ This experiment takes the 3D benchmark box of ``jsph bench`` (ghost walls, a pre
 and its neighbour list, and times one evaluation of the same physics three ways:
 
 * ``jsph``: ``integrate.forces`` + ``integrate.heating`` (the list held fixed), over whole
-  arrays and in row blocks of 1024 (``Scene.block_rows``, as the benchmark box runs);
+  arrays, in row blocks of 1024 (``Scene.block_rows``), and with each pair once (the split
+  list of ``GridNeighbours(split=True)``, ``integrate.pair_once``: what the box now runs);
 * ``full``: this file's compact version over the full list (each row sums its own pairs);
 * ``half``: the list cut to b > a (ghost images, which have no rows, all kept) and compacted
   to the widest row's count; row sums for a, plus the mirrored terms onto b, either by
@@ -191,6 +192,8 @@ def main(argv=None) -> int:
 
     scene, p, params, search = _pulse_box(3, a.n_side, a.dtype)
     scene = dataclasses.replace(scene, energy_form="symmetric", block_rows=None)
+    split = integrate.initial_carry(scene, search, p, params, 10.0).nbrs
+    search = dataclasses.replace(search, split=False)
     carry = integrate.initial_carry(scene, search, p, params, 10.0)
     p, nbrs = carry.particles, carry.nbrs
     n = p.n
@@ -217,13 +220,13 @@ def main(argv=None) -> int:
     tmap = transpose_map(idx_half, n)
     groups2 = {"half, two widths": two_widths(idx_half, n_pts),
                "full, two widths": two_widths(idx_full, n_pts)}  # fmt: skip
-    ways = ("jsph", "jsph, row blocks", "full", "full, two widths", "half", "half, gathered",
-            "half, two widths")  # fmt: skip
+    ways = ("jsph", "jsph, row blocks", "jsph, each pair once", "full", "full, two widths",
+            "half", "half, gathered", "half, two widths")  # fmt: skip
     for name in ways:
         if name.startswith("jsph"):
-            sc = blocked if name == "jsph, row blocks" else scene
+            sc = scene if name == "jsph" else blocked
             fn = jax.jit(functools.partial(jsph_physics, scene=sc))
-            call = (p, nbrs, params)
+            call = (p, split if "once" in name else nbrs, params)
         else:
             rates = make_rates(
                 scene, n, half=name.startswith("half"), tmap=tmap if "gathered" in name else None
@@ -242,10 +245,13 @@ def main(argv=None) -> int:
             float(np.max(np.abs(x - y)) / np.max(np.abs(y)))
             for x, y in zip((rho, acc, de), ref, strict=True)
         )
-        whole = not name.startswith("half")
+        whole = not (name.startswith("half") or "once" in name)
         slots = idx_full.shape[1] if whole else idx_half.shape[1]
         if name in groups2:
             slots = "/".join(str(j.shape[1]) for _, j in groups2[name])
+        if "once" in name:  # the split list: dense width + spill
+            g = integrate._grid_list(split)
+            slots = f"{g.width} + spill {g.spill_cap}"
         pairs = pairs_full if whole else pairs_half
         rows.append({"way": name, "n": n, "dtype": a.dtype, "slots": slots, "pairs": pairs,
                      "compile_s": compile_s, "s": wall, "pairs_per_s": pairs / wall,

@@ -62,7 +62,7 @@ PEERS = (
     ("book Fortran", 400, 0.016, None, None, None, 0.014),
     ("book Fortran", 4000, 0.0056, None, None, None, 6.3),
 )
-FIELDS = ("rho", "v", "p", "e")
+FIELDS = ("rho", "v", "p", "e")  # shock_tube.FIELDS, here so that importing bench skips jax
 
 
 def _shock_tube_config(changes: dict, res: int):
@@ -224,7 +224,11 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
     done = n_chunks * chunk
     idx = inner(carry).idx
     n_pts = carry.particles.n + (scene.walls.n_ghost if scene.walls and scene.walls.ghost else 0)
-    pairs = int(jnp.sum(idx < n_pts))
+    pairs = int(jnp.sum(idx < n_pts))  # ordered pairs (a, b) listed: both sides of each
+    lst = inner(carry)
+    evaluated = pairs  # pairs the step evaluates: each once with a split list
+    if integrate.pair_once(scene, carry.nbrs):
+        evaluated = int(jnp.sum(lst.half < n_pts)) + int(jnp.sum(lst.spill[:, 1] < n_pts))
     rebuilds = int(getattr(inner(carry), "rebuilds", done)) - r0 if dim > 1 else done
     # one rebuild, timed alone (2D/3D: the grid search; 1D: the sort, every step)
     rebuild_s = _time_rebuild(scene, search, carry)
@@ -243,6 +247,8 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
         "s_per_step": s_step,
         "particle_steps_per_s": n_mob / s_step,
         "pair_interactions_per_s": pairs / s_step,
+        "pairs_evaluated": evaluated,
+        "pair_once": evaluated != pairs,
         "rebuilds_per_step": rebuilds / done,
         "rebuild_s": rebuild_s,
         "flops_per_step": flops,
@@ -470,9 +476,24 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
             out=out, log=log,
         )  # fmt: skip
     summary["total_s"] = time.perf_counter() - t0
-    (out / "bench.json").parent.mkdir(parents=True, exist_ok=True)
-    (out / "bench.json").write_text(json.dumps(summary, indent=1))
+    _write_summary(out / "bench.json", summary, parts)
     return summary
+
+
+def _write_summary(path: Path, summary: dict, parts) -> None:
+    """bench.json: this run's results, over those of earlier runs of the other parts (so
+    ``--parts throughput`` does not erase the accuracy sweep's record); ``dates`` says
+    when each part was last measured."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    old = {}
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+    today = time.strftime("%Y-%m-%d")
+    dates = {**old.get("dates", {}), **dict.fromkeys(parts, today)}
+    path.write_text(json.dumps({**old, **summary, "parts": list(parts), "dates": dates}, indent=1))
 
 
 if __name__ == "__main__":  # a single measured point, for scaling/throughput subprocesses

@@ -116,7 +116,8 @@ class Forces(NamedTuple):
     pi: Array  # [R, K] Pi_ab (zeros without viscosity)
     gradh: physics.GradH | None  # own-h kernel gradients (h_mode "gradh" only)
     omega: Array | None  # [N] the grad-h factors Omega_a
-    g_e: Array | None  # [R, K, d] m_b t_ab grad_a W_ab for the energy (blocked forces only)
+    g_e: Array | tuple | None  # [R, K, d] m_b t_ab grad_a W_ab for the energy (blocked forces
+    # only); pairs evaluated once: a PairOnceTerms per pair set
     cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
     cols_v: Callable  # vectors -> neighbour columns (images reflected; velocity=False: a
     # geometric vector, mirrored also at no-slip walls)
@@ -229,6 +230,9 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     include = None
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
+    if pair_once(scene, nbrs):
+        return _pair_once_forces(scene, p, params, h, _grid_list(nbrs), xa, va, cols, cols_v,
+                                 m_cols), nbrs  # fmt: skip
     if blocked(scene):
         out = _blocked_forces(scene, p, params, h, nbrs.idx, xa, va, cols, m_cols, include)
         return Forces(*out[:-2], cols, cols_v, m_cols, *out[-2:]), nbrs
@@ -356,6 +360,130 @@ def blocked(scene: Scene) -> bool:
     )
 
 
+def _pressures(scene: Scene, p: Particles, rho: Array, cols, xa: Array):
+    """Pressure and sound speed at ``rho`` (the scene's EOS), and the neighbour columns'
+    pressure and density (``state_columns``)."""
+    eos = eos_of(scene, p.phase)
+    pres = eos.pressure(rho, p.e)
+    pc, rc = state_columns(scene, p, cols, xa, pres, rho)
+    return pres, eos.sound_speed(rho, p.e), pc, rc
+
+
+def _grid_list(nbrs):
+    """The search's own list inside a ghost wrapper (or the list itself)."""
+    return nbrs.nbrs if isinstance(nbrs, bd.GhostList) else nbrs
+
+
+def pair_once(scene: Scene, nbrs) -> bool:
+    """Whether ``forces`` sums each pair once (``_pair_once_forces``): a ``blocked`` scene
+    without wall particles (no walls, or ghost walls only) whose list was built split
+    (``GridNeighbours(split=True)``).  Decided by the list's structure, at trace time."""
+    w = scene.walls
+    return (
+        blocked(scene)
+        and getattr(_grid_list(nbrs), "half", None) is not None
+        and (w is None or (w.ghost and not w.lj and not w.dynamic))
+    )
+
+
+class PairOnceTerms(NamedTuple):
+    """What the energy equation needs of one set of pairs evaluated once (a -> b, b > a)."""
+
+    pairs: physics.Pairs  # geometry of the set (rows: ``row_ids`` for the spill)
+    c_a: Array  # m_b (bracket seen by a) per pair: de_a += 1/2 c_a v_ab . grad_a W_ab
+    c_b: Array  # m_a (bracket seen by b) per pair: de_b += 1/2 c_b v_ab . grad_a W_ab
+
+
+def _onto_rows(vals: Array, row_ids: Array | None, nr: int) -> Array:
+    """Sum a pair set's terms over each row: its dense rows, or a spill by ``row_ids``."""
+    s = jnp.sum(vals, axis=1)
+    if row_ids is None:
+        return s
+    return jax.ops.segment_sum(s, row_ids, num_segments=nr + 1)[:nr]
+
+
+def _onto_cols(vals: Array, j: Array, nr: int) -> Array:
+    """Add each pair's mirrored term onto its other end b (images, b >= nr, dropped)."""
+    jj = jnp.where(j < nr, j, nr).reshape(-1)
+    flat = vals.reshape((jj.shape[0],) + vals.shape[2:])
+    return jax.ops.segment_sum(flat, jj, num_segments=nr + 1)[:nr]
+
+
+def _pair_once_forces(scene: Scene, p: Particles, params: Params, h, lst, xa, va, cols,
+                      cols_v, m_cols) -> Forces:  # fmt: skip
+    """``forces`` with each pair evaluated once, b > a (``neighbours.split_pairs``).
+
+    The sums are symmetric: W_ab = W_ba, grad_b W_ba = -grad_a W_ab and the bracket t_ab
+    is the same seen from a or b, so a pair's term goes to a and, mirrored, to b:
+        rho_a += m_b W_ab,  rho_b += m_a W_ab                                  # eq. (6)
+        dv_a -= m_b t_ab grad_a W_ab,  dv_b += m_a t_ab grad_a W_ab            # eq. (5)
+    Ghost images have no rows: their pairs are listed once already.  The pairs are two
+    sets, the dense rows ``half`` [R, W] and the flat ``spill``; rows, then ``segment_sum``.
+    Same equations as ``_blocked_forces``, summed in another order.
+    """
+    n = p.n
+    nr = lst.half.shape[0]
+    kern, dim = scene.kernel, scene.dim
+    hc = cols(h)
+    sets = ((None, lst.half), (lst.spill[:, 0], lst.spill[:, 1:]))
+    geo = [physics.geometry(xa, hc, j, kern, dim, row_ids=r) for r, j in sets]
+    m_a = [physics.rows(m_cols, g)[:, None] for g in geo]
+    m_b = [physics.gather(m_cols, g.j) for g in geo]
+    rho_rows = m_cols[:nr] * kern.w(jnp.zeros(nr, xa.dtype), hc[:nr], dim)  # self terms
+    for (r, j), g, ma, mb in zip(sets, geo, m_a, m_b, strict=True):
+        rho_rows = rho_rows + _onto_rows(mb * g.w, r, nr) + _onto_cols(ma * g.w, j, nr)
+    rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)
+    pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
+    cc = cols(c)
+    q = pc / rc**2
+    acc = jnp.zeros((nr, dim), xa.dtype)
+    mu_max = jnp.zeros(nr, rho.dtype)
+    terms = []
+    for (r, j), g, ma, mb in zip(sets, geo, m_a, m_b, strict=True):
+        t_ab = physics.pressure_term(g, pc, rc)
+        pi = jnp.zeros_like(t_ab)
+        if scene.viscosity:
+            pi, mu = physics.viscosity(g, va, rc, cc, params)
+            t_ab = t_ab + pi
+            row_mu = jnp.max(mu, axis=1)
+            if r is not None:
+                row_mu = jax.ops.segment_max(row_mu, r, num_segments=nr + 1)[:nr]
+            jj = jnp.where(j < nr, j, nr).reshape(-1)
+            col_mu = jax.ops.segment_max(mu.reshape(-1), jj, num_segments=nr + 1)[:nr]
+            mu_max = jnp.maximum(mu_max, jnp.maximum(row_mu, col_mu))
+        t_ab = jnp.where(g.mask, t_ab, 0.0)
+        f = t_ab[..., None] * g.dw  # t_ab grad_a W_ab
+        acc = acc - _onto_rows(mb[..., None] * f, r, nr) + _onto_cols(ma[..., None] * f, j, nr)
+        t_a = t_b = t_ab
+        if scene.energy_form == "own":  # 2 P_a / rho_a^2 + Pi_ab, seen from a; from b with P_b
+            qa, qb = physics.rows(q, g)[:, None], physics.gather(q, g.j)
+            t_a = jnp.where(g.mask, 2 * qa + pi, 0.0)
+            t_b = jnp.where(g.mask, 2 * qb + pi, 0.0)
+        terms.append(PairOnceTerms(g, mb * t_a, ma * t_b))
+    mu_max = jnp.maximum(mu_max, 0.0)  # rows with no pair: -inf from segment_max
+    dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
+    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
+                      params.beta)  # fmt: skip
+    dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
+    return Forces(
+        geo[0], None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, tuple(terms),
+        cols, cols_v, m_cols, pc, rc,
+    )  # fmt: skip
+
+
+def _pair_once_heating(f: Forces, v: Array, nr: int) -> Array:
+    """de/dt (eq. 8) of ``_pair_once_forces``: each pair's 1/2 t v_ab . grad_a W_ab, times
+    m_b onto a and m_a onto b (v_ba . grad_b W_ba = v_ab . grad_a W_ab)."""
+    vc = f.cols_v(v)
+    de = jnp.zeros(nr, v.dtype)
+    for t in f.g_e:
+        g = t.pairs
+        vab = physics.rows(vc, g)[:, None, :] - physics.gather(vc, g.j)
+        u = 0.5 * jnp.where(g.mask, jnp.sum(vab * g.dw, axis=-1), 0.0)
+        de = de + _onto_rows(t.c_a * u, g.row_ids, nr) + _onto_cols(t.c_b * u, g.j, nr)
+    return de
+
+
 def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, m_cols,
                     include):  # fmt: skip
     """``forces`` over blocks of ``scene.block_rows`` rows (``lax.map``), so that the pair
@@ -384,10 +512,7 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
 
     rho_rows = jax.lax.map(density, (idx_b, ids)).reshape(-1)[:nr]
     rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)
-    eos = eos_of(scene, p.phase)
-    pres = eos.pressure(rho, p.e)
-    c = eos.sound_speed(rho, p.e)
-    pc, rc = state_columns(scene, p, cols, xa, pres, rho)
+    pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
     cc = cols(c)
     walls = scene.walls
     kind_wall = cols(p.kind == bd.WALL) if walls is not None and walls.lj else None
@@ -432,7 +557,9 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
     evolves = _evolves(scene, p)
     de = jnp.zeros_like(f.rho)
     if scene.energy:
-        if f.g_e is not None:  # blocked forces: de_a = 1/2 sum_b g_ab . v_ab
+        if isinstance(f.g_e, tuple):  # pairs evaluated once
+            de = _pair_once_heating(f, v, f.pairs.j.shape[0])
+        elif f.g_e is not None:  # blocked forces: de_a = 1/2 sum_b g_ab . v_ab
             vc = f.cols_v(v)
             vab = physics.rows(vc, f.pairs)[:, None, :] - physics.gather(vc, f.pairs.j)
             de = 0.5 * jnp.sum(jnp.where(f.pairs.mask, jnp.sum(f.g_e * vab, axis=-1), 0), 1)

@@ -130,6 +130,11 @@ class GridList:
     max_run: Array  # the largest cell-run occupancy seen at a build
     rebuilds: Array  # builds since allocation
     run_cap: int = field(metadata=dict(static=True), default=1)
+    # split lists (GridNeighbours(split=True)) also hold each pair once, b > a:
+    half: Array | None = None  # [R, W] a row's first W entries b > a, left-packed
+    spill: Array | None = None  # [S, 2] (a, b) of the entries past W; empty: (R, M)
+    width: int = field(metadata=dict(static=True), default=0)  # W
+    spill_cap: int = field(metadata=dict(static=True), default=0)  # S
 
 
 @dataclass(frozen=True)
@@ -152,6 +157,9 @@ class GridNeighbours:
     radius_margin : radii are inflated by this factor at a build (extra reach, like skin).
     cells_per_reach : cells per search reach along each axis.
     block : query rows evaluated together (bounds the candidate buffer's memory).
+    split : also keep each pair once (``split_pairs``): the entries b > a of each row, the
+        first W of them in a dense [R, W] array and the rest in a flat spill list.  For
+        the pair-once sums of ``integrate`` (symmetric schemes); rebuilt with the list.
     """
 
     lo: tuple[float, ...]
@@ -162,6 +170,7 @@ class GridNeighbours:
     capacity_multiplier: float = 1.25
     cells_per_reach: int = 2
     block: int = 2048
+    split: bool = False
 
     def __post_init__(self):
         if len(self.lo) not in (1, 2, 3) or len(self.hi) != len(self.lo):
@@ -222,7 +231,8 @@ class GridNeighbours:
         r = jnp.full(x.shape[0], self.r_cutoff, x.dtype) if radius is None else radius
         return jnp.broadcast_to(jnp.asarray(r, x.dtype), x.shape[:1]) * (1 + self.radius_margin)
 
-    def _build(self, x, rad, rows: int, capacity: int, run_cap: int, rebuilds) -> GridList:
+    def _build(self, x, rad, rows: int, capacity: int, run_cap: int, rebuilds, width: int = 0,
+               spill_cap: int = 0) -> GridList:  # fmt: skip
         m = x.shape[0]
         order, start, stop = self._runs(x)
         xs, rs = x[order], rad[order]  # sorted copies: each run is a contiguous slice
@@ -249,18 +259,45 @@ class GridNeighbours:
             return out[:, :capacity], jnp.max(count)
 
         idx, counts = jax.lax.map(one_block, ids)
+        idx = idx.reshape(-1, capacity)[:rows]
         max_count = jnp.max(counts)
         max_run = jnp.max(stop - start)
+        over = (max_count > capacity) | (max_run > run_cap)
+        half = spill = None
+        if width:
+            half, spill, n_spill = split_pairs(idx, m, width, spill_cap)
+            over = over | (n_spill > spill_cap)
         return GridList(
-            idx=idx.reshape(-1, capacity)[:rows],
+            idx=idx,
             ref=x,
             ref_radius=rad,
-            did_buffer_overflow=(max_count > capacity) | (max_run > run_cap),
+            did_buffer_overflow=over,
             max_count=max_count,
             max_run=max_run,
             rebuilds=jnp.asarray(rebuilds, jnp.int32),
             run_cap=run_cap,
+            half=half,
+            spill=spill,
+            width=width,
+            spill_cap=spill_cap,
         )
+
+    def _with_split(self, lst: GridList) -> GridList:
+        """Size the pair-once arrays for this list (host): W minimises the work R W + 2 x
+        (entries past W), since a spilled pair costs about two in the dense rows; the spill
+        gets ``capacity_multiplier`` times today's count."""
+        if not self.split:
+            return lst
+        idx = np.asarray(lst.idx)
+        m = lst.ref.shape[0]
+        count = ((idx > np.arange(idx.shape[0])[:, None]) & (idx < m)).sum(axis=1)
+        ws = np.arange(int(count.max(initial=0)) + 1)
+        past = np.array([np.maximum(count - w, 0).sum() for w in ws])
+        w = int(ws[np.argmin(idx.shape[0] * ws + 2 * past)])
+        w = max(w, 1)
+        cap = int(np.ceil(np.maximum(count - w, 0).sum() * self.capacity_multiplier)) + 64
+        half, spill, _ = _split_jit(lst.idx, m, w, cap)
+        return dataclasses.replace(lst, half=half, spill=spill, width=w, spill_cap=cap)
 
     def _too_far(self, radius) -> Array:
         return jnp.max(jnp.asarray(radius)) > self.r_cutoff
@@ -282,7 +319,7 @@ class GridNeighbours:
         run_cap = int(np.ceil(int(_grid_max_run(self, x)) * self.capacity_multiplier)) + 1
         probe = _grid_build(self, x, rad, rows, 1, run_cap)
         cap = int(np.ceil(int(probe.max_count) * self.capacity_multiplier)) + extra_capacity
-        return _grid_build(self, x, rad, rows, max(cap, 1), run_cap)
+        return self._with_split(_grid_build(self, x, rad, rows, max(cap, 1), run_cap))
 
     def stale(self, x: Array, nbrs: GridList, radius=None) -> Array:
         """True when a point moved more than half the skin, or a radius outgrew the list's."""
@@ -300,7 +337,8 @@ class GridNeighbours:
         """Build at the same capacities (pure); the overflow flag is sticky."""
         rad = self._radius(x, radius)
         shape = nbrs.idx.shape
-        new = self._build(x, rad, shape[0], shape[1], nbrs.run_cap, nbrs.rebuilds + 1)
+        new = self._build(x, rad, shape[0], shape[1], nbrs.run_cap, nbrs.rebuilds + 1,
+                          nbrs.width, nbrs.spill_cap)  # fmt: skip
         return dataclasses.replace(
             new,
             did_buffer_overflow=new.did_buffer_overflow | nbrs.did_buffer_overflow,
@@ -335,7 +373,36 @@ class GridNeighbours:
         k = nbrs.idx.shape[1]
         cap = int(np.ceil(max(int(nbrs.max_count), k + 1) * self.capacity_multiplier))
         run = int(np.ceil(max(int(nbrs.max_run), nbrs.run_cap) * self.capacity_multiplier)) + 1
-        return _grid_build(self, x, self._radius(x, radius), nbrs.idx.shape[0], cap, run)
+        return self._with_split(
+            _grid_build(self, x, self._radius(x, radius), nbrs.idx.shape[0], cap, run)
+        )
+
+
+def split_pairs(idx: Array, m: int, width: int, spill_cap: int):
+    """Each pair of a full list once: (half [R, W], spill [S, 2], entries past W).
+
+    Row a keeps its entries b > a (every image, whose index exceeds every row's, is kept),
+    the first ``width`` of them left-packed in ``half`` (empty: ``m``) and the rest as (a, b)
+    rows of ``spill`` (empty: (R, m)); the count past ``width`` is returned so that a caller
+    can flag a spill that did not fit.  Pure ``jnp``.
+    """
+    rows = idx.shape[0]
+    a = jnp.arange(rows, dtype=idx.dtype)[:, None]
+    keep = (idx > a) & (idx < m)
+    rank = jnp.cumsum(keep, axis=1) - 1
+    tgt = jnp.where(keep & (rank < width), rank, width)
+    half = jnp.full((rows, width + 1), m, idx.dtype).at[a, tgt].set(idx)[:, :width]
+    past = (keep & (rank >= width)).reshape(-1)
+    pos = jnp.cumsum(past) - 1
+    n_past = jnp.sum(past)
+    slot = jnp.where(past & (pos < spill_cap), pos, spill_cap)
+    pair = jnp.stack([jnp.broadcast_to(a, idx.shape).reshape(-1), idx.reshape(-1)], -1)
+    empty = jnp.asarray([rows, m], idx.dtype)
+    spill = jnp.broadcast_to(empty, (spill_cap + 1, 2)).at[slot].set(pair)[:spill_cap]
+    return half, spill, n_past
+
+
+_split_jit = jax.jit(split_pairs, static_argnums=(1, 2, 3))
 
 
 # host-side builds, jitted (op by op, every primitive of a build compiled on its own)

@@ -29,7 +29,7 @@ def shock_tube_axes(axes, cfg, fr: dict, l1: dict | None = None, label: str = "S
     xs = np.linspace(x.min(), x.max(), 2000)
     ref = st.exact_fields(cfg, xs, fr["t"])
     got = st.frame_fields(fr)
-    for ax, k in zip(np.ravel(axes), ("rho", "v", "p", "e"), strict=True):
+    for ax, k in zip(np.ravel(axes), st.FIELDS, strict=True):
         ax.axvspan(*cfg.window, color="0.93", zorder=0)
         ax.plot(xs, np.asarray(ref[k]), "k-", lw=1.2, label="exact")
         ax.plot(x[mob], got[k][mob], ".", ms=3, label=label)
@@ -83,7 +83,7 @@ def before_after(out, cfg, before: dict, after: dict, name: str = "calibration_p
     x = after["final"]["x"][:, 0]
     mob = after["final"]["mobile"]
     got = st.frame_fields(after["final"])
-    for ax, k in zip(np.ravel(axes), ("rho", "v", "p", "e"), strict=True):
+    for ax, k in zip(np.ravel(axes), st.FIELDS, strict=True):
         ax.plot(x[mob], got[k][mob], ".", ms=3, label=f"after α={a1:.3g} β={b1:.3g}")
         ax.set_title(f"L1({k}): {before['l1'][k]:.4f} → {after['l1'][k]:.4f}", fontsize=9)
     axes[0, 0].legend(fontsize=8)
@@ -156,7 +156,7 @@ def pipe_figure(out, cfg, fr: dict, summary: dict, name: str = "pipe_shock_tube"
     for row, (sel, what, key) in enumerate(
         ((mob, "all fluid", "l1_all"), (core, "core r < R/2", "l1_core"))
     ):
-        for ax, k in zip(axes[row], ("rho", "v", "p", "e"), strict=True):
+        for ax, k in zip(axes[row], st.FIELDS, strict=True):
             ax.axvspan(*cfg.window, color="0.93", zorder=0)
             ax.plot(
                 z[sel], got[k][sel], ".", ms=1, alpha=0.4, rasterized=True, label=f"SPH, {what}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import pytest
 from test_cli import run_cli
@@ -50,3 +51,12 @@ def test_bench_cli_refuses_an_unknown_part():
     r = run_cli("bench", "--parts=first,speed")
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "unknown part(s) ['speed']" in r.stderr.strip()
+
+
+def test_a_run_of_some_parts_keeps_the_others_record(tmp_path):
+    path = tmp_path / "bench.json"
+    bench._write_summary(path, {"first_result_s": 8.0}, ("first",))
+    bench._write_summary(path, {"throughput_3d": {"n": 10}}, ("throughput",))
+    s = json.loads(path.read_text())
+    assert s["first_result_s"] == 8.0 and s["throughput_3d"] == {"n": 10}
+    assert set(s["dates"]) == {"first", "throughput"} and s["parts"] == ["throughput"]

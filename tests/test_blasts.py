@@ -53,9 +53,12 @@ def test_blast_waves_start_and_the_walls_hold():
 
 @pytest.mark.slow
 def test_blast_waves_converge_to_the_reference():
-    """At t = 0.038, L1 against the stored 3200-particle run falls from 400 to 800 particles."""
+    """At t = 0.038, L1 against the stored 3200-particle run falls from 200 to 400 particles.
+
+    Measured (L1 rho, v, p, e): 200: .140, .229, 6.93, 8.09; 400: .0706, .111, 3.54, 3.82.
+    """
     ref = bw.read_reference()
-    l1 = [bw.run(bw.BlastWaves(n=n), reference=ref)["l1"] for n in (400, 800)]
+    l1 = [bw.run(bw.BlastWaves(n=n), reference=ref)["l1"] for n in (200, 400)]
     for k in bw.FIELDS:
         assert l1[1][k] < 0.8 * l1[0][k], (k, l1)
     assert l1[0]["rho"] < 0.5  # the density peak near x = 0.78 is about 6

@@ -1,4 +1,5 @@
-"""Forces evaluated in row blocks (``Scene.block_rows``) equal the whole-array evaluation."""
+"""Forces evaluated in row blocks (``Scene.block_rows``), or with each pair once (a split
+neighbour list), equal the whole-array evaluation."""
 
 from __future__ import annotations
 
@@ -9,12 +10,13 @@ import numpy as np
 import pytest
 
 from jsph import integrate
+from jsph import neighbours as nb
 from jsph.scenes import box, layers
 
 
 @pytest.mark.parametrize("boundary, energy_form", [("ghost", "own"), ("lj+dynamic", "symmetric")])
 def test_blocked_forces_match_whole_arrays(boundary, energy_form):
-    scene, p, params, search = box.build(dim=2, n=12, boundary=boundary)
+    scene, p, params, search = box.build(dim=2, n=12, boundary=boundary, pair_once=False)
     x = np.asarray(p.x)
     pulse = 1 + 0.5 * np.exp(-np.sum((x - 0.5) ** 2, axis=1) / 0.02)
     p = p._replace(e=jnp.asarray(pulse / 0.4))
@@ -37,3 +39,53 @@ def test_blocked_falls_back_where_it_does_not_apply():
     assert not integrate.blocked(dataclasses.replace(two, block_rows=16))
     with pytest.raises(ValueError, match="block_rows must be a positive count"):
         dataclasses.replace(scene, block_rows=0)
+
+
+def _pulse(p):
+    x = np.asarray(p.x)
+    pulse = 1 + 0.5 * np.exp(-np.sum((x - 0.5) ** 2, axis=1) / 0.02)
+    return p._replace(e=jnp.asarray(pulse / 0.4))
+
+
+@pytest.mark.parametrize("dim, n, energy_form", [(2, 12, "own"), (2, 12, "symmetric"),
+                                                 (3, 6, "own")])  # fmt: skip
+def test_each_pair_once_matches_both_sides(dim, n, energy_form):
+    """Ghost box with a pressure pulse, a small skin so that the list rebuilds in the scan:
+    the pair-once sums (each pair b > a, mirrored onto b) give the whole-array answer.
+    Measured: max differences 1e-16 to 7e-16."""
+    scene, p, params, search = box.build(dim=dim, n=n, boundary="ghost", skin=0.05)
+    assert search.split
+    p = _pulse(p)
+    once = dataclasses.replace(scene, energy_form=energy_form)
+    whole = dataclasses.replace(once, block_rows=None)
+    a = integrate.run(whole, p, params, t_end=0.06, search=search)
+    b = integrate.run(once, p, params, t_end=0.06, search=search)
+    carry = integrate.initial_carry(once, search, p, params, 0.06)
+    assert integrate.pair_once(once, carry.nbrs) and not integrate.pair_once(whole, carry.nbrs)
+    assert a.steps == b.steps >= 3
+    assert b.rebuilds > 0 or dim == 3  # 3D at 6^3 moves too little in 3 steps to rebuild
+    for k in ("x", "v", "e", "rho"):
+        np.testing.assert_allclose(
+            getattr(b.particles, k), getattr(a.particles, k), rtol=1e-12, atol=1e-14
+        )
+
+
+def test_split_list_holds_each_pair_once_and_flags_a_full_spill():
+    rng = np.random.default_rng(1)
+    x = jnp.asarray(rng.uniform(0, 1, (400, 2)))
+    search = nb.GridNeighbours(lo=(0.0, 0.0), hi=(1.0, 1.0), r_cutoff=0.12, skin=0.01,
+                               split=True)  # fmt: skip
+    lst = search.allocate(x)
+    m = x.shape[0]
+    idx, half, spill = (np.asarray(a) for a in (lst.idx, lst.half, lst.spill))
+    full = {(a, int(b)) for a in range(m) for b in idx[a] if b < m}
+    dense = {(a, int(b)) for a in range(m) for b in half[a] if b < m}
+    flat = {(int(a), int(b)) for a, b in spill if b < m}
+    assert lst.width > 0 and flat and not (dense & flat)
+    assert dense | flat == {(a, b) for a, b in full if b > a}
+    # a spill too small for the pairs past the width is flagged, never silently cut
+    cut = len(flat) // 2
+    small = dataclasses.replace(lst, spill=lst.spill[:cut], spill_cap=cut)
+    assert bool(search.rebuild(x, small).did_buffer_overflow)
+    roomy = search.grow(x, search.rebuild(x, small))
+    assert roomy.spill_cap >= len(flat) and not bool(roomy.did_buffer_overflow)

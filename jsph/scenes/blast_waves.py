@@ -30,10 +30,10 @@ from ..boundaries import Plane, Walls
 from ..eos import IdealGas
 from ..scene import Scene
 from ..state import Params, Particles
+from .shock_tube import FIELDS
 
 __all__ = ["BlastWaves", "build", "run", "l1_errors", "read_reference", "write_reference"]
 
-FIELDS = ("rho", "v", "p", "e")
 REFERENCE = Path(__file__).resolve().parents[2] / "experiments/results/woodward_colella_ref.csv"
 
 

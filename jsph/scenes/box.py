@@ -34,13 +34,15 @@ def build(
     wall_d: float = 1.0,
     skin: float = 0.5,
     h_growth: float = 2.0,
+    pair_once: bool = True,
     dtype=jnp.float64,
 ):
     """Scene, Particles, Params and search of the gas box (``boundary`` as in the pipe).
 
     ``h_growth``: the search's cut-off is the kernel support of ``h_growth`` times the initial
     h (room for h to grow where walls leave the density deficient).  It sets the cell size,
-    and with it the cost of a list rebuild (about its cube).
+    and with it the cost of a list rebuild (about its cube).  ``pair_once``: with ghost walls,
+    evaluate each pair once (``integrate.pair_once``) instead of from both sides.
     """
     if dim not in (2, 3):
         raise ValueError(f"the box is 2D or 3D, got dim={dim}")
@@ -108,6 +110,10 @@ def build(
         block_rows=1024,  # 14 % less per step at 32^3 in 3D (integrate.blocked)
     )
     pad = 2 * reach + 2 * supp
-    search = nb.GridNeighbours(lo=(-pad,) * dim, hi=(1 + pad,) * dim, r_cutoff=r_cut, skin=skin_len)
+    # ghost walls only (no wall particles): each pair summed once (integrate.pair_once)
+    search = nb.GridNeighbours(
+        lo=(-pad,) * dim, hi=(1 + pad,) * dim, r_cutoff=r_cut, skin=skin_len,
+        split=pair_once and tr == {"ghost"},
+    )  # fmt: skip
     params = Params(wall_d=jnp.asarray(wall_d, dtype), wall_r0=jnp.asarray(s, dtype))
     return scene, particles, params, search
