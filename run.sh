@@ -19,7 +19,9 @@ fi
 cmd=${1:-shock-tube}
 shift || true
 case "$cmd" in
-    test) exec .venv/bin/python -m pytest "$@" ;;
+    # two workers (pytest-xdist), a test file per worker: compiling is single-threaded, so
+    # two files at once keep both cores busy (JSPH_TEST_WORKERS=0 runs in this process)
+    test) exec .venv/bin/python -m pytest -n "${JSPH_TEST_WORKERS:-2}" --dist loadfile "$@" ;;
     jsph) exec .venv/bin/jsph "$@" ;;
     *) exec .venv/bin/jsph "$cmd" "$@" ;;
 esac
