@@ -282,10 +282,13 @@ class GridNeighbours:
             spill_cap=spill_cap,
         )
 
-    def _with_split(self, lst: GridList) -> GridList:
+    def _with_split(self, lst: GridList, factor: float | None = None) -> GridList:
         """Size the pair-once arrays for this list (host): W minimises the work R W + 2 x
         (entries past W), since a spilled pair costs about two in the dense rows; the spill
-        gets ``capacity_multiplier`` times today's count."""
+        gets ``capacity_multiplier`` times today's count, + 64; after an overflow (``grow``)
+        twice it plus one per row, because compression adds pairs past W faster than pairs
+        in all (a pipe shock overflowed 1.25x + 64 within 10 steps, and 1.25x again after;
+        a spill of 1.25x + R held, but slowed the box's step by 15 %)."""
         if not self.split:
             return lst
         idx = np.asarray(lst.idx)
@@ -295,7 +298,11 @@ class GridNeighbours:
         past = np.array([np.maximum(count - w, 0).sum() for w in ws])
         w = int(ws[np.argmin(idx.shape[0] * ws + 2 * past)])
         w = max(w, 1)
-        cap = int(np.ceil(np.maximum(count - w, 0).sum() * self.capacity_multiplier)) + 64
+        past = np.maximum(count - w, 0).sum()
+        if factor is None:
+            cap = int(np.ceil(past * self.capacity_multiplier)) + 64
+        else:
+            cap = int(np.ceil(past * factor)) + idx.shape[0]
         half, spill, _ = _split_jit(lst.idx, m, w, cap)
         return dataclasses.replace(lst, half=half, spill=spill, width=w, spill_cap=cap)
 
@@ -373,9 +380,8 @@ class GridNeighbours:
         k = nbrs.idx.shape[1]
         cap = int(np.ceil(max(int(nbrs.max_count), k + 1) * self.capacity_multiplier))
         run = int(np.ceil(max(int(nbrs.max_run), nbrs.run_cap) * self.capacity_multiplier)) + 1
-        return self._with_split(
-            _grid_build(self, x, self._radius(x, radius), nbrs.idx.shape[0], cap, run)
-        )
+        lst = _grid_build(self, x, self._radius(x, radius), nbrs.idx.shape[0], cap, run)
+        return self._with_split(lst, factor=2.0)  # a spill that overflowed once: room to grow
 
 
 def split_pairs(idx: Array, m: int, width: int, spill_cap: int):
