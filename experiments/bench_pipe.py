@@ -34,14 +34,14 @@ def one(boundary: str, dtype: str, chunks: int, scale: float) -> dict:
     jax.block_until_ready(carry)
     setup = time.perf_counter() - t0
     fn, compile_s = integrate.compile_chunk(scene, search, 10, carry, params)
-    inner = carry.nbrs.nbrs if hasattr(carry.nbrs, "src") else carry.nbrs
+    inner = integrate.grid_list(carry.nbrs)
     r0 = int(inner.rebuilds)
     t1 = time.perf_counter()
     for _ in range(chunks):
         carry = fn(carry, params)
         jax.block_until_ready(carry)
     wall = time.perf_counter() - t1
-    inner = carry.nbrs.nbrs if hasattr(carry.nbrs, "src") else carry.nbrs
+    inner = integrate.grid_list(carry.nbrs)
     steps = 10 * chunks
     n_mob = int(p.mobile.sum())
     k = carry.nbrs.idx.shape

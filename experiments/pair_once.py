@@ -250,7 +250,7 @@ def main(argv=None) -> int:
         if name in groups2:
             slots = "/".join(str(j.shape[1]) for _, j in groups2[name])
         if "once" in name:  # the split list: dense width + spill
-            g = integrate._grid_list(split)
+            g = integrate.grid_list(split)
             slots = f"{g.width} + spill {g.spill_cap}"
         pairs = pairs_full if whole else pairs_half
         rows.append({"way": name, "n": n, "dtype": a.dtype, "slots": slots, "pairs": pairs,

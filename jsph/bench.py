@@ -202,7 +202,6 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
     import jax.numpy as jnp
 
     from . import integrate
-    from .boundaries import GhostList
 
     t0 = time.perf_counter()
     if dim == 1:
@@ -213,7 +212,7 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
     jax.block_until_ready(carry)
     setup = time.perf_counter() - t0
     fn, compile_s = integrate.compile_chunk(scene, search, chunk, carry, params)
-    inner = lambda c: c.nbrs.nbrs if isinstance(c.nbrs, GhostList) else c.nbrs  # noqa: E731
+    inner = lambda c: integrate.grid_list(c.nbrs)  # noqa: E731
     r0 = int(getattr(inner(carry), "rebuilds", 0))
     n_chunks = max(1, steps // chunk)
     t1 = time.perf_counter()
@@ -222,14 +221,14 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
         jax.block_until_ready(carry)
     wall = time.perf_counter() - t1
     done = n_chunks * chunk
-    idx = inner(carry).idx
+    lst = inner(carry)
+    idx = lst.idx
     n_pts = carry.particles.n + (scene.walls.n_ghost if scene.walls and scene.walls.ghost else 0)
     pairs = int(jnp.sum(idx < n_pts))  # ordered pairs (a, b) listed: both sides of each
-    lst = inner(carry)
     evaluated = pairs  # pairs the step evaluates: each once with a split list
     if integrate.pair_once(scene, carry.nbrs):
         evaluated = int(jnp.sum(lst.half < n_pts)) + int(jnp.sum(lst.spill[:, 1] < n_pts))
-    rebuilds = int(getattr(inner(carry), "rebuilds", done)) - r0 if dim > 1 else done
+    rebuilds = int(getattr(lst, "rebuilds", done)) - r0 if dim > 1 else done
     # one rebuild, timed alone (2D/3D: the grid search; 1D: the sort, every step)
     rebuild_s = _time_rebuild(scene, search, carry)
     flops = _force_flops(scene, search, carry, params)
@@ -273,9 +272,7 @@ def _time_rebuild(scene, search, carry) -> float:
         f = jax.jit(lambda x, c: search.with_capacity(x, c, k).idx)
         args = (carry.particles.x, cut)
     else:
-        from .boundaries import GhostList
-
-        inner = carry.nbrs.nbrs if isinstance(carry.nbrs, GhostList) else carry.nbrs
+        inner = integrate.grid_list(carry.nbrs)
         x = inner.ref
         rad = inner.ref_radius
         f = jax.jit(lambda x_, nb_: search.rebuild(x_, nb_, rad).idx)

@@ -231,7 +231,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
     if pair_once(scene, nbrs):
-        return _pair_once_forces(scene, p, params, h, _grid_list(nbrs), xa, va, cols, cols_v,
+        return _pair_once_forces(scene, p, params, h, grid_list(nbrs), xa, va, cols, cols_v,
                                  m_cols), nbrs  # fmt: skip
     if blocked(scene):
         out = _blocked_forces(scene, p, params, h, nbrs.idx, xa, va, cols, m_cols, include)
@@ -369,7 +369,7 @@ def _pressures(scene: Scene, p: Particles, rho: Array, cols, xa: Array):
     return pres, eos.sound_speed(rho, p.e), pc, rc
 
 
-def _grid_list(nbrs):
+def grid_list(nbrs):
     """The search's own list inside a ghost wrapper (or the list itself)."""
     return nbrs.nbrs if isinstance(nbrs, bd.GhostList) else nbrs
 
@@ -381,7 +381,7 @@ def pair_once(scene: Scene, nbrs) -> bool:
     w = scene.walls
     return (
         blocked(scene)
-        and getattr(_grid_list(nbrs), "half", None) is not None
+        and getattr(grid_list(nbrs), "half", None) is not None
         and (w is None or (w.ghost and not w.lj and not w.dynamic))
     )
 
@@ -876,8 +876,7 @@ def _check_reach(scene: Scene, search, p: Particles) -> None:
 
 
 def _rebuilds(nbrs) -> int:
-    inner = nbrs.nbrs if isinstance(nbrs, bd.GhostList) else nbrs
-    return int(getattr(inner, "rebuilds", 0))
+    return int(getattr(grid_list(nbrs), "rebuilds", 0))
 
 
 def frame(scene: Scene, p: Particles) -> dict:

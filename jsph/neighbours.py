@@ -295,8 +295,8 @@ class GridNeighbours:
         m = lst.ref.shape[0]
         count = ((idx > np.arange(idx.shape[0])[:, None]) & (idx < m)).sum(axis=1)
         ws = np.arange(int(count.max(initial=0)) + 1)
-        past = np.array([np.maximum(count - w, 0).sum() for w in ws])
-        w = int(ws[np.argmin(idx.shape[0] * ws + 2 * past)])
+        past_of = np.array([np.maximum(count - w, 0).sum() for w in ws])  # past W, per W
+        w = int(ws[np.argmin(idx.shape[0] * ws + 2 * past_of)])
         w = max(w, 1)
         past = np.maximum(count - w, 0).sum()
         if factor is None:
