@@ -268,9 +268,8 @@ def _time_rebuild(scene, search, carry) -> float:
     h = integrate.smoothing_length(scene, carry.particles)
     if isinstance(search, nb.SortedNeighbours):
         cut = integrate.cutoff_radius(scene, h)
-        k = carry.nbrs.idx.shape[1]
-        f = jax.jit(lambda x, c: search.with_capacity(x, c, k).idx)
-        args = (carry.particles.x, cut)
+        f = jax.jit(lambda x, nb_: search.update(x, nb_, cut).idx)
+        args = (carry.particles.x, carry.nbrs)
     else:
         inner = integrate.grid_list(carry.nbrs)
         x = inner.ref

@@ -169,7 +169,7 @@ def prepare(
     # the scan cannot reallocate: the list gets `capacity` times the room the start needs
     # (and more below if a rollout at cfg's parameters overflows); a rollout that overflows
     # at other parameters returns a NaN loss, never a wrong number
-    rc = float(integrate.cutoff_radius(scene, h0))
+    rc = np.asarray(integrate.cutoff_radius(scene, h0))
     nbrs = search.allocate(particles.x, rc)
     nbrs = search.with_capacity(particles.x, rc, math.ceil(capacity * nbrs.idx.shape[1]))
     # scales: the range of each exact field over the window

@@ -88,8 +88,12 @@ GRADH_MARGIN = 1.2  # grad-h solves h within this factor of its estimate; the se
 
 
 def cutoff_radius(scene: Scene, h: Array) -> Array:
-    margin = GRADH_MARGIN if scene.h_mode == "gradh" else 1.0
-    return margin * scene.kernel.support * jnp.max(h)
+    """The 1D search's cut-offs (``SortedNeighbours``): support x h_a per particle, so that
+    the list holds the pairs within the pair-mean kernel's support; grad-h gives each h_a its
+    own kernel and solves it within ``GRADH_MARGIN``, so there one radius covers all."""
+    if scene.h_mode == "gradh":
+        return GRADH_MARGIN * scene.kernel.support * jnp.max(h)
+    return scene.kernel.support * h
 
 
 def smoothing_length(scene: Scene, p: Particles) -> Array:
@@ -143,7 +147,7 @@ def allocate(scene: Scene, search, p: Particles, extra: int = 0):
     """Allocate the neighbour list for the state ``p`` (host call)."""
     h = smoothing_length(scene, p)
     if isinstance(search, nb.SortedNeighbours):
-        return search.allocate(p.x, float(cutoff_radius(scene, h)), extra_capacity=extra)
+        return search.allocate(p.x, np.asarray(cutoff_radius(scene, h)), extra_capacity=extra)
     radius = interaction_radius(scene, h)
     rows = n_rows(scene, p)
     if scene.walls is not None and scene.walls.ghost:

@@ -3,7 +3,8 @@ the value ``N`` (one past the last particle) marks an empty slot.  Self-pairs ar
 
 * 1D: jax-md's cell lists refuse dimension 1, so the line is searched by sorting:
   ``argsort`` + two ``searchsorted`` give each particle's window of candidates in
-  O(N log N), exactly (no candidate beyond the cutoff, none missed).
+  O(N log N), exactly (no candidate beyond the cutoff, none missed).  The cut-off is per
+  pair, (c_a + c_b) / 2, and the last order is reused while it still sorts the line.
 * 2D/3D, ``GridNeighbours`` (the default): a cell search by sorting.  Particles are sorted by
   cell (z fastest), so each column of 3 (or 5) neighbouring cells along the last axis is one
   contiguous run of the sorted order; candidates are gathered run by run, tested against the
@@ -51,11 +52,19 @@ class SortedList(NamedTuple):
     idx: Array  # [N, K] int, N marks an empty slot
     did_buffer_overflow: Array  # bool scalar: some particle had more than K candidates
     max_count: Array  # int scalar: the largest candidate count seen (self included)
+    order: Array  # [N] int: the sorted order of the last build, tried first at the next
 
 
 @dataclass(frozen=True)
 class SortedNeighbours:
-    """1D neighbour search by sorting; the cutoff may change from call to call.
+    """1D neighbour search by sorting; the cut-off may change from call to call.
+
+    ``cutoff`` is one radius for all, or one per particle, c_a: a and b are neighbours when
+    |x_a - x_b| < (c_a + c_b) / 2, so with c_a = support x h_a the list holds exactly the
+    pairs inside the pair-mean kernel's support.  Each row's candidates are the sorted run
+    within (c_a + max c) / 2 of it; K slots hold a run, and a longer run is an overflow.
+    The order of the last build is kept and reused while it still sorts the points (in 1D
+    particles keep their order, so the sort is skipped on almost every step).
 
     Parameters
     ----------
@@ -65,41 +74,57 @@ class SortedNeighbours:
 
     capacity_multiplier: float = 1.25
 
-    def _build(self, x: Array, cutoff, capacity: int) -> SortedList:
+    def _build(self, x: Array, cutoff, capacity: int, order=None) -> SortedList:
         xs1 = x[:, 0]
         n = xs1.shape[0]
-        order = jnp.argsort(xs1)
-        xs = xs1[order]
-        lo = jnp.searchsorted(xs, xs - cutoff, side="left")
-        hi = jnp.searchsorted(xs, xs + cutoff, side="right")
-        pos = lo[:, None] + jnp.arange(capacity)[None, :]  # [N, K] positions in sorted order
-        valid = pos < hi[:, None]
-        cand = order[jnp.clip(pos, 0, n - 1)]
-        me = order[:, None]
-        dist = jnp.abs(xs1[cand] - xs1[me])
-        valid = valid & (cand != me) & (dist < cutoff)
-        nb_sorted = jnp.where(valid, cand, n)
-        idx = jnp.zeros((n, capacity), dtype=nb_sorted.dtype).at[order].set(nb_sorted)
+        c = jnp.broadcast_to(jnp.asarray(cutoff, xs1.dtype), (n,))
+        if order is None:
+            order = jnp.argsort(xs1)
+        else:  # keep the last order while it sorts the points
+            xp = xs1[order]
+            order = jax.lax.cond(
+                jnp.all(xp[1:] >= xp[:-1]), lambda: order, lambda: jnp.argsort(xs1)
+            )
+        xs, cs = xs1[order], c[order]
+        reach = 0.5 * (cs + jnp.max(c))  # no partner of a lies beyond (c_a + max c) / 2
+        lo = jnp.searchsorted(xs, xs - reach, side="left")
+        hi = jnp.searchsorted(xs, xs + reach, side="right")
+        rank = jnp.zeros(n, order.dtype).at[order].set(jnp.arange(n, dtype=order.dtype))
+        pos = lo[rank][:, None] + jnp.arange(capacity)[None, :]  # [N, K] in sorted order
+        valid = pos < hi[rank][:, None]
+        at = jnp.clip(pos, 0, n - 1)
+        cand = order[at]
+        me = jnp.arange(n, dtype=order.dtype)[:, None]
+        within = jnp.abs(xs[at] - xs1[:, None]) < 0.5 * (cs[at] + c[:, None])
+        valid = valid & (cand != me) & within
         count = jnp.max(hi - lo)
-        return SortedList(idx=idx, did_buffer_overflow=count > capacity, max_count=count)
+        return SortedList(
+            idx=jnp.where(valid, cand, n),
+            did_buffer_overflow=count > capacity,
+            max_count=count,
+            order=order,
+        )
 
     def with_capacity(self, x: Array, cutoff, capacity: int) -> SortedList:
         """Build the list with exactly ``capacity`` slots per particle (host call, jitted:
         run op by op, the build compiled each primitive on its own, 5 s at start-up)."""
-        return _sorted_build(
-            self, jnp.asarray(x), jnp.asarray(cutoff, jnp.asarray(x).dtype), int(capacity)
-        )
+        x = jnp.asarray(x)
+        return _sorted_build(self, x, jnp.asarray(cutoff, x.dtype), int(capacity))
 
-    def allocate(self, x: Array, cutoff: float, extra_capacity: int = 0) -> SortedList:
+    def allocate(self, x: Array, cutoff, extra_capacity: int = 0) -> SortedList:
         """Size the buffer for the current positions (host call) and build the list."""
-        xs = np.sort(np.asarray(x)[:, 0])
-        count = np.searchsorted(xs, xs + cutoff, "right") - np.searchsorted(xs, xs - cutoff)
+        xs1 = np.asarray(x)[:, 0]
+        order = np.argsort(xs1)
+        xs = xs1[order]
+        c = np.broadcast_to(np.asarray(cutoff, float), xs1.shape)[order]
+        reach = 0.5 * (c + c.max())
+        count = np.searchsorted(xs, xs + reach, "right") - np.searchsorted(xs, xs - reach)
         capacity = int(np.ceil(count.max() * self.capacity_multiplier)) + extra_capacity
         return self.with_capacity(x, cutoff, max(capacity, 1))
 
     def update(self, x: Array, nbrs: SortedList, cutoff) -> SortedList:
         """Rebuild the list at the same capacity (pure; cutoff may be traced)."""
-        return self._build(x, cutoff, nbrs.idx.shape[1])
+        return self._build(x, cutoff, nbrs.idx.shape[1], nbrs.order)
 
     def grow(self, x: Array, nbrs: SortedList, cutoff) -> SortedList:
         """Reallocate after an overflow, with room for the largest count seen."""

@@ -45,6 +45,44 @@ def test_sorted_1d_unsorted_input_and_update():
     assert nb.pairs_of(nbrs.idx) == nb.brute_force(y, 0.03)
 
 
+def _mean_cutoff_pairs(x, c):
+    """Ordered pairs with |x_a - x_b| < (c_a + c_b) / 2 (numpy reference)."""
+    d = np.abs(x[:, None, 0] - x[None, :, 0])
+    a, b = np.nonzero((d < 0.5 * (c[:, None] + c[None, :])) & ~np.eye(len(x), dtype=bool))
+    return set(zip(a.tolist(), b.tolist(), strict=True))
+
+
+def test_sorted_1d_per_particle_cutoff_is_the_pair_mean():
+    x = jump_1d()
+    c = 3.0 * np.where(x[:, 0] < 0, 0.6 / 320, 0.6 / 80)  # support x h, h jumps 4x at 0
+    search = nb.SortedNeighbours()
+    nbrs = search.allocate(jnp.asarray(x), c)
+    assert not bool(nbrs.did_buffer_overflow)
+    want = _mean_cutoff_pairs(x, c)
+    assert nb.pairs_of(nbrs.idx) == want
+    # fewer slots than one radius (the largest) for all: the dense side lists its own few
+    wide = search.allocate(jnp.asarray(x), float(c.max()))
+    assert nbrs.idx.shape[1] < wide.idx.shape[1]
+    assert want < nb.pairs_of(wide.idx)
+
+
+def test_sorted_1d_update_after_particles_swap_places():
+    """The kept order no longer sorts the line: the update sorts again, and the list is right."""
+    x = jump_1d()
+    c = np.full(len(x), 0.01)
+    search = nb.SortedNeighbours()
+    nbrs = search.allocate(jnp.asarray(x), c)
+    y = x.copy()
+    y[[10, 11]] = y[[11, 10]]
+    y[200, 0] += 0.004  # past several neighbours
+    new = search.update(jnp.asarray(y), nbrs, jnp.asarray(c))
+    assert not bool(new.did_buffer_overflow)
+    assert nb.pairs_of(new.idx) == _mean_cutoff_pairs(y, c)
+    assert not np.array_equal(np.asarray(new.order), np.asarray(nbrs.order))
+    again = search.update(jnp.asarray(y), new, jnp.asarray(c))  # order kept: same list
+    np.testing.assert_array_equal(np.asarray(again.idx), np.asarray(new.idx))
+
+
 def test_sorted_1d_overflow_detected_and_grown():
     x = jump_1d()
     search = nb.SortedNeighbours()
