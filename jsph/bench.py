@@ -75,11 +75,15 @@ def _shock_tube_config(changes: dict, res: int):
     return st.DEFAULT.replace(resolution=res, **changes)
 
 
-def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None) -> list[dict]:
+def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
+             resume: bool = False) -> list[dict]:  # fmt: skip
     """L1 against steady wall time for each configuration and N = 400 x 2^k (float64).
 
     A configuration stops growing N once one run takes longer than ``budget_s`` (its next
-    would take about four times as long); the rows say where each stopped.
+    would take about four times as long); the rows say where each stopped.  ``resume``
+    keeps the points already in ``out/accuracy.csv`` (all of them, also those of other
+    configurations) and measures only the missing ones, so a long sweep can go on where it
+    stopped.  Each row carries the date it was measured.
     """
     import jax
 
@@ -87,20 +91,29 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None) -
     from .integrate import SimulationError
     from .scenes import shock_tube as st
 
-    rows: list[dict] = []
-    for name in configs or CONFIGS:
+    names = list(configs or CONFIGS)
+    unknown = [c for c in names if c not in CONFIGS]
+    if unknown:
+        raise ValueError(f"unknown configuration(s) {unknown}; choose from {list(CONFIGS)}")
+    rows: list[dict] = read_accuracy(out) if resume and out is not None else []
+    have = {(r["config"], r["n"]) for r in rows}
+    for name in names:
         for k in ks:
             cfg = _shock_tube_config(CONFIGS[name], 2**k)
             row = {"config": name, "n": 400 * 2**k}
+            if (name, row["n"]) in have:
+                continue
+            log(f"{name}, N={row['n']} ...")
             try:
                 res = st.run(cfg)
             except SimulationError as err:
                 row["note"] = str(err).split(";")[0]
-                rows.append(row)
+                rows = _in_order(rows + [row])
                 break
             row.update({f"l1_{f}": res["l1"][f] for f in FIELDS})
             row.update(steps=res["steps"], compile_s=res["compile_s"], wall_s=res["wall_s"])
-            rows.append(row)
+            row["date"] = time.strftime("%Y-%m-%d")
+            rows = _in_order(rows + [row])
             log(_line(row))
             if out is not None:
                 write_accuracy(out, rows)
@@ -109,6 +122,33 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None) -
     if out is not None:
         write_accuracy(out, rows)
     return rows
+
+
+def read_accuracy(out) -> list[dict]:
+    """The rows of ``out/accuracy.csv`` (none if it is missing), numbers as numbers."""
+    path = Path(out) / "accuracy.csv"
+    if not path.exists():
+        return []
+    rows = []
+    with path.open(newline="") as f:
+        for r in csv.DictReader(f):
+            row = {"config": r["config"], "n": int(r["n"])}
+            for key in (*[f"l1_{x}" for x in FIELDS], "compile_s", "wall_s"):
+                if r.get(key):
+                    row[key] = float(r[key])
+            if r.get("steps"):
+                row["steps"] = int(r["steps"])
+            for key in ("note", "date"):
+                if r.get(key):
+                    row[key] = r[key]
+            rows.append(row)
+    return _in_order(rows)
+
+
+def _in_order(rows: list[dict]) -> list[dict]:
+    """Rows by configuration (the order of ``CONFIGS``, others after), then N."""
+    order = {name: i for i, name in enumerate(CONFIGS)}
+    return sorted(rows, key=lambda r: (order.get(r["config"], len(order)), r["n"]))
 
 
 def _line(row: dict) -> str:
@@ -131,7 +171,8 @@ def write_accuracy(out, rows: list[dict]) -> dict:
     """accuracy.csv, accuracy.md and accuracy.png (L1 rho and v against wall time)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cols = ["config", "n", *[f"l1_{f}" for f in FIELDS], "steps", "compile_s", "wall_s", "note"]
+    cols = ["config", "n", *[f"l1_{f}" for f in FIELDS], "steps", "compile_s", "wall_s", "note",
+            "date"]  # fmt: skip
     with (out / "accuracy.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, cols)
         w.writeheader()
@@ -442,8 +483,13 @@ def first_result(timeout: float = 600) -> dict:
 
 
 def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput",
-        "accuracy", "scaling")) -> dict:  # fmt: skip
-    """The whole benchmark (``quick``: a reduced one, under 5 minutes here)."""
+        "accuracy", "scaling"), configs=None, max_n: int | None = None,
+        resume: bool = False) -> dict:  # fmt: skip
+    """The whole benchmark (``quick``: a reduced one, under 5 minutes here).
+
+    ``configs``, ``max_n`` and ``resume`` narrow the accuracy sweep: those configurations
+    only, N up to ``max_n``, and the points already in its CSV kept (see ``accuracy``).
+    """
     out = Path(out) if out is not None else Path("experiments/results/bench")
     t0 = time.perf_counter()
     summary: dict = {"quick": quick, "out": str(out)}
@@ -458,12 +504,16 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
         summary["throughput_3d"] = tp
         log("3D step: " + _line({k: tp.get(k) for k in SCALING_COLUMNS if k in tp}))
     if "accuracy" in parts:
+        top = 3 if quick else 8
+        if max_n is not None:
+            top = min(top, max(0, int(math.floor(math.log2(max_n / 400))) + 1))
         rows = accuracy(
-            QUICK_CONFIGS if quick else None,
-            range(3) if quick else range(8),
+            configs or (QUICK_CONFIGS if quick else None),
+            range(top),
             out=out,
             log=log,
             budget_s=None if not quick else 60,
+            resume=resume,
         )
         summary["accuracy"] = rows
     if "scaling" in parts:

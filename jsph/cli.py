@@ -758,8 +758,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise CliError(
             f"--parts: unknown part(s) {sorted(bad)}; use first,throughput,accuracy,scaling"
         )
+    unknown = [c for c in args.config or () if c not in bench.CONFIGS]
+    if unknown:
+        raise CliError(
+            f"--config: unknown configuration(s) {unknown}; choose from "
+            + ", ".join(repr(c) for c in bench.CONFIGS)
+        )
+    if args.max_n is not None and args.max_n < 400:
+        raise CliError(f"--max-n must be at least 400 (the sweep's smallest N), got {args.max_n}")
     log = (lambda s: print(s, flush=True)) if not args.quiet else (lambda s: None)
-    res = bench.run(quick=args.quick, out=out, log=log, parts=parts)
+    res = bench.run(quick=args.quick, out=out, log=log, parts=parts, configs=args.config,
+                    max_n=args.max_n, resume=args.resume)  # fmt: skip
     tp = res.get("throughput_3d")
     if tp and "s_per_step" in tp:
         print(
@@ -863,6 +872,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="tables and figures (experiments/results/bench)")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     p.add_argument("--quiet", action="store_true", help="no per-run lines")
+    p.add_argument("--config", action="append", metavar="NAME",
+                   help="accuracy sweep: only this configuration (repeatable; names as in the "
+                   "table, e.g. 'centred, CFL 0.5')")  # fmt: skip
+    p.add_argument("--max-n", type=int, metavar="N", help="accuracy sweep: N up to this (51200)")
+    keep = "accuracy sweep: keep the points in accuracy.csv, run the rest"
+    p.add_argument("--resume", action="store_true", help=keep)
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("run", help="run a scene file (TOML)")
     p.add_argument("file", help="scene file, e.g. experiments/scenes/sod.toml")

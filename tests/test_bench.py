@@ -60,3 +60,28 @@ def test_a_run_of_some_parts_keeps_the_others_record(tmp_path):
     s = json.loads(path.read_text())
     assert s["first_result_s"] == 8.0 and s["throughput_3d"] == {"n": 10}
     assert set(s["dates"]) == {"first", "throughput"} and s["parts"] == ["throughput"]
+
+
+def test_resumed_sweep_keeps_the_points_it_has_and_runs_the_missing(tmp_path):
+    name = "centred, CFL 0.5"
+    kept = {"config": name, "n": 400, "steps": 1, "compile_s": 1.0, "wall_s": 9.0,
+            "date": "2026-01-01", **{f"l1_{f}": 0.5 for f in bench.FIELDS}}  # fmt: skip
+    other = {"config": "book (cubic, h 1.5 dx, dt fixed)", "n": 400, "note": "stopped here"}
+    bench.write_accuracy(tmp_path, [kept, other])
+    logged = []
+    rows = bench.accuracy([name], range(2), out=tmp_path, log=logged.append, resume=True)
+    assert [(r["config"], r["n"]) for r in rows] == [
+        (other["config"], 400), (name, 400), (name, 800)
+    ]  # fmt: skip
+    assert rows[1] == kept  # read back as it was written, not re-measured
+    assert rows[2]["steps"] > 1000 and rows[2]["l1_rho"] < 0.002 and rows[2]["date"] != "2026-01-01"
+    assert sum("N=" in s for s in logged) == 1
+    assert bench.read_accuracy(tmp_path) == rows
+
+
+def test_bench_cli_refuses_an_unknown_configuration_before_running():
+    r = run_cli("bench", "--parts=accuracy", "--config", "centred, CFL 0.9")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "unknown configuration(s) ['centred, CFL 0.9']" in r.stderr
+    r = run_cli("bench", "--parts=accuracy", "--max-n", "100")
+    assert r.returncode == 2 and "--max-n must be at least 400" in r.stderr
