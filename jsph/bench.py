@@ -377,7 +377,7 @@ def throughput(n_side: int = 46, dtype: str = "float32", steps: int = 30) -> dic
     return _subprocess_point(3, n_side**3, dtype, steps, timeout=3600)
 
 
-SIZES = {1: (1_000, 10_000, 100_000), 2: (1_000, 10_000, 100_000, 1_000_000),
+SIZES = {1: (1_000, 10_000, 100_000, 1_000_000), 2: (1_000, 10_000, 100_000, 1_000_000),
          3: (1_000, 10_000, 100_000, 1_000_000)}  # fmt: skip
 QUICK_SIZES = {1: (1_000, 10_000), 2: (1_000, 10_000), 3: (1_000, 10_000)}
 
@@ -394,6 +394,7 @@ def scaling(sizes=None, dtypes=("float64", "float32"), *, out=None, log=print,
         for dtype in dtypes:
             for n in ns:
                 row = _subprocess_point(dim, n, dtype, 20, timeout)
+                row["date"] = time.strftime("%Y-%m-%d")
                 rows.append(row)
                 log(_line({k: row.get(k) for k in SCALING_COLUMNS if k in row}))
                 if out is not None:
@@ -413,7 +414,7 @@ def scaling(sizes=None, dtypes=("float64", "float32"), *, out=None, log=print,
 SCALING_COLUMNS = (
     "dim", "n", "dtype", "pairs", "setup_s", "compile_s", "s_per_step", "particle_steps_per_s",
     "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair", "floor_s",
-    "x_floor", "peak_rss_gb", "note",
+    "x_floor", "peak_rss_gb", "note", "date",
 )  # fmt: skip
 
 
@@ -427,12 +428,12 @@ def write_scaling(out, rows: list[dict]) -> dict:
         w.writerows(rows)
     head = (
         "| dim | N | dtype | pairs | compile s | s/step | particle-steps/s | pairs/s "
-        "| rebuilds/step | rebuild s | flops/pair | floor s | × floor | peak GB | note |"
+        "| rebuilds/step | rebuild s | flops/pair | floor s | × floor | peak GB | note | date |"
     )
-    lines = [head, "|" + "---|" * 15]
+    lines = [head, "|" + "---|" * 16]
     keys = ("dim", "n", "dtype", "pairs", "compile_s", "s_per_step", "particle_steps_per_s",
             "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair",
-            "floor_s", "x_floor", "peak_rss_gb", "note")  # fmt: skip
+            "floor_s", "x_floor", "peak_rss_gb", "note", "date")  # fmt: skip
     for r in rows:
         lines.append("| " + " | ".join(_cell(r.get(k)) for k in keys) + " |")
     (out / "scaling.md").write_text("\n".join(lines) + "\n")
