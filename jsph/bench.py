@@ -91,10 +91,7 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
     from .integrate import SimulationError
     from .scenes import shock_tube as st
 
-    names = list(configs or CONFIGS)
-    unknown = [c for c in names if c not in CONFIGS]
-    if unknown:
-        raise ValueError(f"unknown configuration(s) {unknown}; choose from {list(CONFIGS)}")
+    names = _known_configs(configs)
     rows: list[dict] = read_accuracy(out) if resume and out is not None else []
     have = {(r["config"], r["n"]) for r in rows}
     for name in names:
@@ -122,6 +119,15 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
     if out is not None:
         write_accuracy(out, rows)
     return rows
+
+
+def _known_configs(configs) -> list[str]:
+    """The configurations asked for (all by default); unknown names are refused."""
+    names = list(configs or CONFIGS)
+    unknown = [c for c in names if c not in CONFIGS]
+    if unknown:
+        raise ValueError(f"unknown configuration(s) {unknown}; choose from {list(CONFIGS)}")
+    return names
 
 
 def read_accuracy(out) -> list[dict]:
@@ -491,6 +497,8 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
     ``configs``, ``max_n`` and ``resume`` narrow the accuracy sweep: those configurations
     only, N up to ``max_n``, and the points already in its CSV kept (see ``accuracy``).
     """
+    if "accuracy" in parts and configs:
+        _known_configs(configs)  # refused before the other parts run
     out = Path(out) if out is not None else Path("experiments/results/bench")
     t0 = time.perf_counter()
     summary: dict = {"quick": quick, "out": str(out)}

@@ -758,12 +758,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise CliError(
             f"--parts: unknown part(s) {sorted(bad)}; use first,throughput,accuracy,scaling"
         )
-    unknown = [c for c in args.config or () if c not in bench.CONFIGS]
-    if unknown:
-        raise CliError(
-            f"--config: unknown configuration(s) {unknown}; choose from "
-            + ", ".join(repr(c) for c in bench.CONFIGS)
-        )
     if args.max_n is not None and args.max_n < 400:
         raise CliError(f"--max-n must be at least 400 (the sweep's smallest N), got {args.max_n}")
     log = (lambda s: print(s, flush=True)) if not args.quiet else (lambda s: None)
