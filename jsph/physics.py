@@ -100,8 +100,11 @@ def geometry(
     mask = listed if include is None else listed & gather(include, idx)
     probe = Pairs(idx, mask, listed, None, None, None, None, None, row_ids)
     dx = rows(x, probe)[:, None, :] - gather(x, idx)
-    r2 = jnp.sum(dx * dx, axis=-1)
-    r = jnp.sqrt(jnp.where(listed, r2, 1.0))  # safe sqrt: no NaN gradient on empty slots
+    if dim == 1:  # |x_ab| without a square root
+        r = jnp.where(listed, jnp.abs(dx[..., 0]), 1.0)
+    else:
+        r2 = jnp.sum(dx * dx, axis=-1)
+        r = jnp.sqrt(jnp.where(listed, r2, 1.0))  # safe sqrt: no NaN gradient on empty slots
     hab = 0.5 * (rows(h, probe)[:, None] + gather(h, idx))
     hab = jnp.where(mask, hab, 1.0)
     w = jnp.where(mask, kernel.w(r, hab, dim), 0.0)

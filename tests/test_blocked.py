@@ -32,6 +32,28 @@ def test_blocked_forces_match_whole_arrays(boundary, energy_form):
         )
 
 
+@pytest.mark.parametrize("changes", [{}, {"book": True}])
+def test_blocked_shock_tube_matches_whole_arrays(changes):
+    """The 1D shock tube runs in row blocks (1024 by default): blocks of 37 rows, not a
+    divisor of the 400 rows, give the whole-array answer (the default and the book's
+    scheme; the sum over a row's pairs runs in the same order)."""
+    from jsph import bench
+    from jsph.scenes import shock_tube as st
+
+    cfg = bench._shock_tube_config(changes, 1).replace(t_end=0.02)
+    scene, p, params = st.build(cfg)
+    assert integrate.blocked(scene)
+    whole = dataclasses.replace(scene, block_rows=None)
+    parts = dataclasses.replace(scene, block_rows=37)
+    a = integrate.run(whole, p, params, t_end=cfg.t_end)
+    b = integrate.run(parts, p, params, t_end=cfg.t_end)
+    assert a.steps == b.steps >= 4
+    for k in ("x", "v", "e", "rho"):
+        np.testing.assert_allclose(
+            getattr(b.particles, k), getattr(a.particles, k), rtol=1e-12, atol=1e-14
+        )
+
+
 def test_blocked_falls_back_where_it_does_not_apply():
     scene, *_ = box.build(dim=2, n=8)
     assert not integrate.blocked(dataclasses.replace(scene, block_rows=16, switch=True))

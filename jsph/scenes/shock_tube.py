@@ -309,6 +309,9 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         energy_form=cfg.energy_form,
         dt=cfg.dt,
         cfl=cfg.cfl,
+        # row blocks keep a block's pair arrays in cache (integrate.blocked): at 51 200
+        # particles (default scheme, one core) 29.1 against 36-40 ms per step
+        block_rows=1024,
     )
     c = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     params = Params(
@@ -361,13 +364,16 @@ def run(
     animate: bool = False,
     max_steps: int = 1_000_000,
     restart: dict | None = None,
+    warmup: bool = False,
 ) -> dict:
     """Run the shock tube and measure it.
 
     With ``out``, frames go to ``out/shock_tube.h5`` as they are taken (with the restart
     state), so a failed or killed run keeps every completed frame.  ``restart`` (from
     ``io.read_state``) continues that state to ``cfg.t_end``; its frames are appended to the
-    same file when ``out`` is that file's folder.
+    same file when ``out`` is that file's folder.  ``warmup`` (for benchmarks) discards
+    the first call of each new executable, so ``wall_s`` is the steady time (``warmup_s``
+    the discarded calls; see ``integrate.run``).
 
     Returns a dict with ``n_particles`` (mobile), ``n_boundary``, ``steps``, ``t_end``,
     ``compile_s``, ``wall_s``, ``l1`` ({rho, v, p, e}), the conservation drifts and, with
@@ -400,6 +406,7 @@ def run(
         max_steps=max_steps,
         on_frame=writer.append if writer is not None else None,
         resume=restart,
+        warmup=warmup,
     )
     first, final = res.frames[0], res.frames[-1]
     mob = final["mobile"]
@@ -412,6 +419,7 @@ def run(
         "t_end": final["t"],
         "dt_min": res.dt_min,
         "compile_s": res.compile_s,
+        "warmup_s": res.warmup_s,
         "wall_s": res.wall_s,
         "total_s": time.perf_counter() - t0,
         "l1": l1_errors(cfg, final),
