@@ -79,6 +79,10 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
              resume: bool = False) -> list[dict]:  # fmt: skip
     """L1 against steady wall time for each configuration and N = 400 x 2^k (float64).
 
+    Steady: compile excluded (``compile_s``), and so is the first call of each compiled
+    chunk, which runs once on the initial state and is discarded (``warmup_s``; see
+    ``integrate.run``).
+
     A configuration stops growing N once one run takes longer than ``budget_s`` (its next
     would take about four times as long); the rows say where each stopped.  ``resume``
     keeps the points already in ``out/accuracy.csv`` (all of them, also those of other
@@ -92,6 +96,7 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
     from .scenes import shock_tube as st
 
     names = _known_configs(configs)
+    code = code_id()
     rows: list[dict] = read_accuracy(out) if resume and out is not None else []
     have = {(r["config"], r["n"]) for r in rows}
     for name in names:
@@ -102,14 +107,16 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
                 continue
             log(f"{name}, N={row['n']} ...")
             try:
-                res = st.run(cfg)
+                res = st.run(cfg, warmup=True)  # wall_s: steady, the first calls apart
             except SimulationError as err:
                 row["note"] = str(err).split(";")[0]
                 rows = _in_order(rows + [row])
                 break
             row.update({f"l1_{f}": res["l1"][f] for f in FIELDS})
-            row.update(steps=res["steps"], compile_s=res["compile_s"], wall_s=res["wall_s"])
+            row.update(steps=res["steps"], compile_s=res["compile_s"], warmup_s=res["warmup_s"],
+                       wall_s=res["wall_s"])  # fmt: skip
             row["date"] = time.strftime("%Y-%m-%d")
+            row["code"] = code
             rows = _in_order(rows + [row])
             log(_line(row))
             if out is not None:
@@ -119,6 +126,23 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
     if out is not None:
         write_accuracy(out, rows)
     return rows
+
+
+def code_id() -> str:
+    """The code that measures: jsph's version and, from a git checkout, its commit (with
+    "+changes" when jsph's files differ from it)."""
+    from . import __version__
+
+    here = Path(__file__).resolve().parent
+    git = ["git", "-C", str(here)]
+    try:
+        commit = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run([*git, "status", "--porcelain", "--", "."], capture_output=True,
+                               text=True, timeout=10, check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return __version__
+    return f"{__version__} {commit}" + ("+changes" if dirty else "")
 
 
 def _known_configs(configs) -> list[str]:
@@ -139,12 +163,12 @@ def read_accuracy(out) -> list[dict]:
     with path.open(newline="") as f:
         for r in csv.DictReader(f):
             row = {"config": r["config"], "n": int(r["n"])}
-            for key in (*[f"l1_{x}" for x in FIELDS], "compile_s", "wall_s"):
+            for key in (*[f"l1_{x}" for x in FIELDS], "compile_s", "warmup_s", "wall_s"):
                 if r.get(key):
                     row[key] = float(r[key])
             if r.get("steps"):
                 row["steps"] = int(r["steps"])
-            for key in ("note", "date"):
+            for key in ("note", "date", "code"):
                 if r.get(key):
                     row[key] = r[key]
             rows.append(row)
@@ -177,8 +201,8 @@ def write_accuracy(out, rows: list[dict]) -> dict:
     """accuracy.csv, accuracy.md and accuracy.png (L1 rho and v against wall time)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cols = ["config", "n", *[f"l1_{f}" for f in FIELDS], "steps", "compile_s", "wall_s", "note",
-            "date"]  # fmt: skip
+    cols = ["config", "n", *[f"l1_{f}" for f in FIELDS], "steps", "compile_s", "warmup_s",
+            "wall_s", "note", "date", "code"]  # fmt: skip
     with (out / "accuracy.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, cols)
         w.writeheader()
@@ -186,17 +210,19 @@ def write_accuracy(out, rows: list[dict]) -> dict:
     done = [r for r in rows if "wall_s" in r]
     front = {id(done[i]) for i in pareto([(r["wall_s"], r["l1_rho"]) for r in done])}
     lines = [
-        "| configuration | N | L1 ρ | L1 v | L1 p | L1 e | steps | compile s | wall s | front |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| configuration | N | L1 ρ | L1 v | L1 p | L1 e | steps | compile s | first call s "
+        "| wall s | front |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "wall_s" not in r:
-            lines.append(f"| {r['config']} | {r['n']} | stopped: {r.get('note', '')} |||||||")
+            lines.append(f"| {r['config']} | {r['n']} | stopped: {r.get('note', '')} ||||||||")
             continue
         lines.append(
             f"| {r['config']} | {r['n']} | "
             + " | ".join(f"{r[f'l1_{f}']:.3g}" for f in FIELDS)
-            + f" | {r['steps']} | {r['compile_s']:.2f} | {r['wall_s']:.3g} | "
+            + f" | {r['steps']} | {r['compile_s']:.2f} | {_cell(r.get('warmup_s'))} "
+            + f"| {r['wall_s']:.3g} | "
             + ("ρ" if id(r) in front else "")
             + " |"
         )
@@ -396,11 +422,13 @@ def scaling(sizes=None, dtypes=("float64", "float32"), *, out=None, log=print,
     ``mem_gb`` / 10 of memory (the next, 10x larger, would not fit).
     """
     rows: list[dict] = []
+    code = code_id()
     for dim, ns in (sizes or SIZES).items():
         for dtype in dtypes:
             for n in ns:
                 row = _subprocess_point(dim, n, dtype, 20, timeout)
                 row["date"] = time.strftime("%Y-%m-%d")
+                row["code"] = code
                 rows.append(row)
                 log(_line({k: row.get(k) for k in SCALING_COLUMNS if k in row}))
                 if out is not None:
@@ -420,7 +448,7 @@ def scaling(sizes=None, dtypes=("float64", "float32"), *, out=None, log=print,
 SCALING_COLUMNS = (
     "dim", "n", "dtype", "pairs", "setup_s", "compile_s", "s_per_step", "particle_steps_per_s",
     "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair", "floor_s",
-    "x_floor", "peak_rss_gb", "note", "date",
+    "x_floor", "peak_rss_gb", "note", "date", "code",
 )  # fmt: skip
 
 

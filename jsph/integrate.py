@@ -828,6 +828,7 @@ class RunResult(NamedTuple):
     frames: list  # dicts of numpy arrays (x, v, rho, p, e, h) with the frame time t
     steps: int
     compile_s: float  # compile time of the chunked step (0 if it was cached)
+    warmup_s: float  # ``run(warmup=True)``: the discarded first calls of new chunks (else 0)
     wall_s: float  # wall time of the run, compilation excluded
     dt_min: float
     reallocations: int
@@ -994,6 +995,7 @@ def run(
     frame_dt: float | None = None,
     on_frame: Callable[[dict, dict], None] | None = None,
     resume: dict | None = None,
+    warmup: bool = False,
 ) -> RunResult:
     """Integrate from ``particles.t`` to ``t_end`` in chunks of ``chunk`` steps.
 
@@ -1002,6 +1004,12 @@ def run(
     with each (``state`` from ``state_of``: pass both to ``io.FrameWriter.append``), so a
     file holds every frame completed before a failure.  ``resume`` (``io.read_state``)
     continues a saved run exactly instead of starting from ``particles``.
+
+    ``warmup`` calls each newly compiled chunk once on the current state and discards the
+    result (``RunResult.warmup_s``), so that ``wall_s`` is the steady time: the first call
+    of an executable costs more than the next ones (3 ms more for a chunk of 20 steps that
+    takes 6 ms at 420 particles), whatever state it is given.  For benchmarks; it adds
+    one chunk of work per compile.
 
     Raises
     ------
@@ -1068,12 +1076,16 @@ def run(
     taking = keep_frames or on_frame is not None
     if taking:
         take(carry)
-    compile_s = wall = 0.0
+    compile_s = wall = warmup_s = 0.0
     rebuilds = 0
     courant = 0.0
     while float(carry.particles.t) < t_end * (1 - 1e-12):
         fn, cs = compile_chunk(scene, search, chunk, carry, params)
         compile_s += cs
+        if warmup and cs > 0:  # a new executable: its first call, discarded
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(carry, params))
+            warmup_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         new = fn(carry, params)
         jax.block_until_ready(new)
@@ -1115,6 +1127,7 @@ def run(
         frames=frames,
         steps=int(carry.steps),
         compile_s=compile_s,
+        warmup_s=warmup_s,
         wall_s=wall,
         dt_min=float(carry.dt_min),
         reallocations=reallocations,

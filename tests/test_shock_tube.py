@@ -106,6 +106,19 @@ def test_scan_equals_step_by_step():
         )
 
 
+def test_warmup_call_is_discarded_and_timed_apart():
+    """run(warmup=True) calls a newly compiled chunk once and throws the result away: the
+    run ends where a plain one does, and only a fresh compile is warmed."""
+    cfg = st.DEFAULT.replace(n_left=123, n_right=31, t_end=0.02)  # shapes of this test only
+    warm = st.run(cfg, warmup=True)
+    plain = st.run(cfg)  # the chunk is cached now: nothing to compile or warm
+    assert warm["compile_s"] > 0 and warm["warmup_s"] > 0
+    assert plain["compile_s"] == 0 and plain["warmup_s"] == 0
+    assert warm["steps"] == plain["steps"] > 20  # more than one chunk
+    for k in ("x", "v", "rho", "e"):
+        np.testing.assert_array_equal(warm["final"][k], plain["final"][k])
+
+
 def test_float32_runs_and_stays_close(default):
     res = st.run(st.DEFAULT.replace(dtype="float32"))
     assert res["final"]["x"].dtype == np.float32
