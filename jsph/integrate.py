@@ -499,8 +499,8 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
     """
     n = p.n
     nr, k = idx.shape
-    b = min(scene.block_rows, nr)
-    nblk = -(-nr // b)
+    nblk = -(-nr // scene.block_rows)
+    b = -(-nr // nblk)  # blocks of equal size, at most block_rows: fewer than nblk padded rows
     m_pts = xa.shape[0]
     idx_b = jnp.concatenate([idx, jnp.full((nblk * b - nr, k), m_pts, idx.dtype)])
     idx_b = idx_b.reshape(nblk, b, k)
