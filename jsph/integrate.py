@@ -120,8 +120,8 @@ class Forces(NamedTuple):
     pi: Array  # [R, K] Pi_ab (zeros without viscosity)
     gradh: physics.GradH | None  # own-h kernel gradients (h_mode "gradh" only)
     omega: Array | None  # [N] the grad-h factors Omega_a
-    g_e: Array | tuple | None  # [R, K, d] m_b t_ab grad_a W_ab for the energy (blocked forces
-    # only); pairs evaluated once: a PairOnceTerms per pair set
+    g_e: BlockedTerms | tuple | None  # the pair terms heating needs: blocked forces, a
+    # BlockedTerms; pairs evaluated once, a PairOnceTerms per pair set; else None
     cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
     cols_v: Callable  # vectors -> neighbour columns (images reflected; velocity=False: a
     # geometric vector, mirrored also at no-slip walls)
@@ -349,15 +349,14 @@ def _gravity(scene: Scene, dtype):
 
 
 def blocked(scene: Scene) -> bool:
-    """Whether ``forces`` runs in row blocks (``Scene.block_rows``) for this scene: summation
-    density and the pair-mean h, one phase, without the switch, conductivity, laminar
-    viscosity, interface terms, drive or damping; other scenes take the unblocked path."""
+    """Whether ``forces`` runs in row blocks (``Scene.block_rows``) for this scene: the
+    pair-mean h, one phase, without density diffusion, laminar viscosity, interface terms,
+    drive or damping; other scenes take the unblocked path."""
     return (
         scene.block_rows is not None
-        and scene.density == "summation"
         and scene.h_mode != "gradh"
         and not isinstance(scene.eos, Phases)
-        and not (scene.switch or scene.conductivity or scene.laminar)
+        and not (scene.delta_sph or scene.laminar)
         and not (scene.penalty or scene.surface_tension)
         and scene.drive is None
         and scene.damping is None
@@ -488,14 +487,23 @@ def _pair_once_heating(f: Forces, v: Array, nr: int) -> Array:
     return de
 
 
+class BlockedTerms(NamedTuple):
+    """What ``heating`` needs of blocked forces, whose pair geometry is not kept."""
+
+    g_e: Array  # [R, K, d] m_b t_ab grad_a W_ab: de_a = 1/2 sum_b g_ab . v_ab   (eq. 8)
+    g_c: Array | None  # [R, K, d] m_b grad_a W_ab: drho_a = sum_b g_ab . v_ab  (eq. 7)
+    de_cond: Array | None  # [R] the conductivity's de_a/dt (at the forces' state)
+
+
 def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, m_cols,
                     include):  # fmt: skip
     """``forces`` over blocks of ``scene.block_rows`` rows (``lax.map``), so that the pair
     arrays of a block stay in cache instead of [R, K] arrays passing through memory.
 
-    Two passes: the summation density, then pressure, viscosity and momentum, which also
-    keep g_ab = m_b t_ab grad_a W_ab for the energy equation (``heating``).  Same equations
-    as the unblocked path, summed in the same order.
+    Two passes: the summation density (continuity density: none), then pressure,
+    viscosity and momentum, which also keep the pair terms of the energy and continuity
+    equations (``BlockedTerms``, for ``heating``), the switch's div v and the conductivity.
+    Same equations as the unblocked path, summed in the same order.
     """
     n = p.n
     nr, k = idx.shape
@@ -514,21 +522,33 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
     def density(blk):
         return physics.summation_density(geo(blk), m_cols, hc, kern, dim)
 
-    rho_rows = jax.lax.map(density, (idx_b, ids)).reshape(-1)[:nr]
-    rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)
+    rho = p.rho
+    if scene.density == "summation":
+        rho_rows = jax.lax.map(density, (idx_b, ids)).reshape(-1)[:nr]
+        rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)
     pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
     cc = cols(c)
     walls = scene.walls
     kind_wall = cols(p.kind == bd.WALL) if walls is not None and walls.lj else None
+    av = cols(p.av) if scene.switch else None
+    e_cols = cols(p.e) if scene.conductivity else None
 
     def momentum(blk):
         pairs = geo(blk)
         t_ab = physics.pressure_term(pairs, pc, rc)
-        mu_max = jnp.zeros(blk[0].shape[0], rho.dtype)
+        mu_max = jnp.zeros(b, rho.dtype)
+        extra = {}
         if scene.viscosity:
-            pi, mu = physics.viscosity(pairs, va, rc, cc, params)
+            pi, mu = physics.viscosity(pairs, va, rc, cc, params, av=av)
             t_ab = t_ab + pi
             mu_max = jnp.max(mu, axis=1)
+        if scene.switch:  # div v_a = -drho_a/dt / rho_a, eq. (7) with this state's v
+            extra["div"] = physics.continuity_rate(pairs, m_cols, va)
+        if scene.conductivity:
+            extra["cond"] = physics.conductivity_rate(pairs, m_cols, e_cols, pc, rc, params)
+        mb = physics.gather(m_cols, pairs.j)
+        if scene.density == "continuity":
+            extra["g_c"] = jnp.where(pairs.mask, mb, 0.0)[..., None] * pairs.dw
         acc = physics.momentum_rate(pairs, m_cols, t_ab)
         if kind_wall is not None:
             wall_pair = pairs.listed & physics.gather(kind_wall, pairs.j)
@@ -538,21 +558,28 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
         t_e = t_ab
         if scene.energy_form == "own":
             t_e = physics.own_pressure_term(pairs, t_ab, pc, rc)
-        g = (physics.gather(m_cols, pairs.j) * jnp.where(pairs.mask, t_e, 0.0))[..., None]
-        return acc, mu_max, g * pairs.dw
+        g = (mb * jnp.where(pairs.mask, t_e, 0.0))[..., None]
+        return acc, mu_max, g * pairs.dw, extra
 
-    acc, mu_max, g_e = jax.lax.map(momentum, (idx_b, ids))
+    acc, mu_max, g_e, extra = jax.lax.map(momentum, (idx_b, ids))
     acc = acc.reshape(-1, acc.shape[-1])[:nr]
     mu_max = mu_max.reshape(-1)[:nr]
-    g_e = g_e.reshape(-1, k, g_e.shape[-1])[:nr]
+    extra = {key: a.reshape((-1,) + a.shape[2:])[:nr] for key, a in extra.items()}
+    terms = BlockedTerms(g_e.reshape(-1, k, g_e.shape[-1])[:nr], extra.get("g_c"),
+                         extra.get("cond"))  # fmt: skip
+    alpha, dav = params.alpha, None
+    if scene.switch:
+        alpha = p.av[:nr]
+        rate = physics.switch_rate(p.av[:nr], -extra["div"] / rho[:nr], h[:nr], c[:nr], params)
+        dav = jnp.where(p.mobile, _pad(rate, n), 0.0)
     listed = idx < m_pts
     mask = listed if include is None else listed & physics.gather(include, idx)
     lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
     dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
-    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
+    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha,
                       params.beta)  # fmt: skip
     dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
-    return (lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, g_e, pc, rc)
+    return (lite, None, pres, rho, h, dv, dt_rule, limit, dav, None, None, None, terms, pc, rc)
 
 
 def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> tuple[Array, Array]:
@@ -561,12 +588,10 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
     evolves = _evolves(scene, p)
     de = jnp.zeros_like(f.rho)
     if scene.energy:
-        if isinstance(f.g_e, tuple):  # pairs evaluated once
+        if isinstance(f.g_e, BlockedTerms):  # de_a = 1/2 sum_b g_ab . v_ab
+            de = 0.5 * _blocked_sum(f, f.g_e.g_e, v)
+        elif isinstance(f.g_e, tuple):  # pairs evaluated once
             de = _pair_once_heating(f, v, f.pairs.j.shape[0])
-        elif f.g_e is not None:  # blocked forces: de_a = 1/2 sum_b g_ab . v_ab
-            vc = f.cols_v(v)
-            vab = physics.rows(vc, f.pairs)[:, None, :] - physics.gather(vc, f.pairs.j)
-            de = 0.5 * jnp.sum(jnp.where(f.pairs.mask, jnp.sum(f.g_e * vab, axis=-1), 0), 1)
         elif f.gradh is not None:  # its energy equation is the own-pressure form
             de = physics.grad_h_energy_rate(
                 f.pairs,
@@ -583,7 +608,9 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
             if scene.energy_form == "own":
                 t_e = physics.own_pressure_term(f.pairs, f.t_ab, f.p_cols, f.rho_cols)
             de = physics.energy_rate(f.pairs, f.m_cols, t_e, f.cols_v(v))
-        if scene.conductivity:
+        if scene.conductivity and isinstance(f.g_e, BlockedTerms):
+            de = de + f.g_e.de_cond
+        elif scene.conductivity:
             de = de + physics.conductivity_rate(
                 f.pairs, f.m_cols, f.cols(p.e), f.p_cols, f.rho_cols, params
             )
@@ -593,6 +620,8 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
         phases = isinstance(scene.eos, Phases)
         if phases:
             rate = physics.interface_continuity_rate(f.pairs, f.m_cols, f.rho_cols, f.cols_v(v))
+        elif isinstance(f.g_e, BlockedTerms):  # eq. (7): sum_b m_b v_ab . grad_a W_ab
+            rate = _blocked_sum(f, f.g_e.g_c, v)
         else:
             rate = physics.continuity_rate(f.pairs, f.m_cols, f.cols_v(v))
         if scene.delta_sph:
@@ -606,6 +635,13 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
             )
         drho = jnp.where(evolves, _pad(rate, n), 0.0)
     return de, drho
+
+
+def _blocked_sum(f: Forces, g: Array, v: Array) -> Array:
+    """sum_b g_ab . v_ab over each row's listed pairs (blocked forces' pair terms)."""
+    vc = f.cols_v(v)
+    vab = physics.rows(vc, f.pairs)[:, None, :] - physics.gather(vc, f.pairs.j)
+    return jnp.sum(jnp.where(f.pairs.mask, jnp.sum(g * vab, axis=-1), 0), 1)
 
 
 def evaluate(scene: Scene, search, p: Particles, nbrs, params: Params):

@@ -32,11 +32,15 @@ def test_blocked_forces_match_whole_arrays(boundary, energy_form):
         )
 
 
-@pytest.mark.parametrize("changes", [{}, {"book": True}])
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"book": True}, {"switch": True}, {"density": "continuity"}, {"conductivity": True}],
+)
 def test_blocked_shock_tube_matches_whole_arrays(changes):
     """The 1D shock tube runs in row blocks (1024 by default): blocks of 37 rows, not a
     divisor of the 400 rows, give the whole-array answer (the default and the book's
-    scheme; the sum over a row's pairs runs in the same order)."""
+    scheme, the viscosity switch, continuity density, conductivity; a row's pairs are
+    summed in the same order)."""
     from jsph import bench
     from jsph.scenes import shock_tube as st
 
@@ -56,7 +60,8 @@ def test_blocked_shock_tube_matches_whole_arrays(changes):
 
 def test_blocked_falls_back_where_it_does_not_apply():
     scene, *_ = box.build(dim=2, n=8)
-    assert not integrate.blocked(dataclasses.replace(scene, block_rows=16, switch=True))
+    diffusing = dataclasses.replace(scene, density="continuity", delta_sph=True, block_rows=16)
+    assert not integrate.blocked(diffusing)
     two = layers.build(layers.Layers(n=8))[0]  # two phases: the interface pressure form
     assert not integrate.blocked(dataclasses.replace(two, block_rows=16))
     with pytest.raises(ValueError, match="block_rows must be a positive count"):
