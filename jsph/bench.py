@@ -288,6 +288,7 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
     inner = lambda c: integrate.grid_list(c.nbrs)  # noqa: E731
     r0 = int(getattr(inner(carry), "rebuilds", 0))
     n_chunks = max(1, steps // chunk)
+    jax.block_until_ready(fn(carry, params))  # the first call costs more: discarded
     t1 = time.perf_counter()
     for _ in range(n_chunks):
         carry = fn(carry, params)

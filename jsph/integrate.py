@@ -379,11 +379,14 @@ def grid_list(nbrs):
 
 def pair_once(scene: Scene, nbrs) -> bool:
     """Whether ``forces`` sums each pair once (``_pair_once_forces``): a ``blocked`` scene
-    without wall particles (no walls, or ghost walls only) whose list was built split
+    with summation density, without the switch or conductivity and without wall particles
+    (no walls, or ghost walls only), whose list was built split
     (``GridNeighbours(split=True)``).  Decided by the list's structure, at trace time."""
     w = scene.walls
     return (
         blocked(scene)
+        and scene.density == "summation"
+        and not (scene.switch or scene.conductivity)
         and getattr(grid_list(nbrs), "half", None) is not None
         and (w is None or (w.ghost and not w.lj and not w.dynamic))
     )

@@ -116,3 +116,14 @@ def test_split_list_holds_each_pair_once_and_flags_a_full_spill():
     assert bool(search.rebuild(x, small).did_buffer_overflow)
     roomy = search.grow(x, search.rebuild(x, small))
     assert roomy.spill_cap >= len(flat) and not bool(roomy.did_buffer_overflow)
+
+
+def test_pair_once_leaves_the_other_blocked_terms_to_the_row_blocks():
+    """The pair-once sums have no switch, conductivity or continuity density: a scene with
+    one of them runs in row blocks, though its list is split."""
+    scene, p, params, search = box.build(dim=2, n=8, boundary="ghost")
+    carry = integrate.initial_carry(scene, search, p, params, 0.01)
+    assert integrate.pair_once(scene, carry.nbrs)
+    for changes in ({"switch": True}, {"conductivity": True}, {"density": "continuity"}):
+        other = dataclasses.replace(scene, **changes)
+        assert integrate.blocked(other) and not integrate.pair_once(other, carry.nbrs)
