@@ -3,7 +3,8 @@
     python experiments/ablation_shock_tube.py [--out experiments/results]
 
 Prints a markdown table (L1 of rho, v, p, e on -0.4..0.4 at t = 0.2, steps, steady wall
-time) and writes it to ``ablation_shock_tube.md``.
+time: compile and the first call of each compiled chunk excluded, as in ``jsph bench``) and
+writes it to ``ablation_shock_tube.md``.
 """
 
 from __future__ import annotations
@@ -46,11 +47,11 @@ def main() -> None:
         "|---|---|---|---|---|---|---|",
     ]
     for name, cfg in CASES:
-        r = st.run(cfg)
+        r = st.run(cfg, warmup=True)
         l1 = r["l1"]
         lines.append(
             f"| {name} | {l1['rho']:.5f} | {l1['v']:.5f} | {l1['p']:.5f} | {l1['e']:.5f} | "
-            f"{r['steps']} | {r['wall_s']:.2f} |"
+            f"{r['steps']} | {r['wall_s']:.3f} |"
         )
         print(lines[-1], flush=True)
     out = Path(args.out)

@@ -281,9 +281,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         mu_max = jnp.max(mu, axis=1)
         if scene.switch:
             alpha = p.av[:nr]
-            div_v = -physics.continuity_rate(pairs, m_cols, va) / rho[:nr]
-            rate = physics.switch_rate(p.av[:nr], div_v, h[:nr], c[:nr], params)
-            dav = jnp.where(p.mobile, _pad(rate, n), 0.0)
+            dav = _switch_rate(p, physics.continuity_rate(pairs, m_cols, va), rho, h, c, params)
     if gh is not None:
         acc = physics.grad_h_momentum_rate(pairs, gh, m_cols, pc, rc, cols(omega), pi)
     elif phases:  # pressure in the interface form; eq. (5) carries the viscosity only
@@ -321,7 +319,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         acc = acc + jnp.asarray(scene.drive, acc.dtype) / rho[:nr, None]
     if scene.damping is not None:  # settling: -v / tau
         acc = acc - p.v[:nr] / scene.damping
-    dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
+    dv = _accelerations(scene, p, acc)
     c_dt = c
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
         c_dt = jnp.maximum(c, jnp.sqrt(jnp.maximum(pres, 0.0) / rho))
@@ -334,11 +332,29 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         rmin = jnp.min(jnp.where(p.mobile[:nr], rho[:nr], jnp.inf))
         cap = 0.25 * jnp.sqrt(rmin * hmin**3 / (2 * jnp.pi * jnp.maximum(params.sigma, 1e-300)))
         limit = jnp.minimum(limit, cap)
-    dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
+    dt_rule = _dt_rule(scene, limit)
     return Forces(
         pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, None,
         cols, cols_v, m_cols, pc, rc,
     ), nbrs  # fmt: skip
+
+
+def _switch_rate(p: Particles, drho_dt: Array, rho, h, c, params: Params) -> Array:
+    """d alpha_a/dt of the viscosity switch for all particles (0 on fixed ones), from the
+    rows' drho_a/dt of eq. (7): div v_a = -drho_a/dt / rho_a."""
+    nr = drho_dt.shape[0]
+    rate = physics.switch_rate(p.av[:nr], -drho_dt / rho[:nr], h[:nr], c[:nr], params)
+    return jnp.where(p.mobile, _pad(rate, p.n), 0.0)
+
+
+def _accelerations(scene: Scene, p: Particles, acc: Array) -> Array:
+    """dv/dt of all particles: the rows' pair accelerations plus gravity, 0 on fixed ones."""
+    return jnp.where(p.mobile[:, None], _pad(acc, p.n) + _gravity(scene, acc.dtype), 0.0)
+
+
+def _dt_rule(scene: Scene, limit: Array) -> Array:
+    """The next step: the scene's fixed dt, or CFL x the stability limit."""
+    return jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
 
 
 def _gravity(scene: Scene, dtype):
@@ -467,10 +483,10 @@ def _pair_once_forces(scene: Scene, p: Particles, params: Params, h, lst, xa, va
             t_b = jnp.where(g.mask, 2 * qb + pi, 0.0)
         terms.append(PairOnceTerms(g, mb * t_a, ma * t_b))
     mu_max = jnp.maximum(mu_max, 0.0)  # rows with no pair: -inf from segment_max
-    dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
+    dv = _accelerations(scene, p, acc)
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
                       params.beta)  # fmt: skip
-    dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
+    dt_rule = _dt_rule(scene, limit)
     return Forces(
         geo[0], None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, tuple(terms),
         cols, cols_v, m_cols, pc, rc,
@@ -573,15 +589,14 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
     alpha, dav = params.alpha, None
     if scene.switch:
         alpha = p.av[:nr]
-        rate = physics.switch_rate(p.av[:nr], -extra["div"] / rho[:nr], h[:nr], c[:nr], params)
-        dav = jnp.where(p.mobile, _pad(rate, n), 0.0)
+        dav = _switch_rate(p, extra["div"], rho, h, c, params)
     listed = idx < m_pts
     mask = listed if include is None else listed & physics.gather(include, idx)
     lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
-    dv = jnp.where(p.mobile[:, None], _pad(acc, n) + _gravity(scene, acc.dtype), 0.0)
+    dv = _accelerations(scene, p, acc)
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha,
                       params.beta)  # fmt: skip
-    dt_rule = jnp.asarray(scene.dt, limit.dtype) if scene.dt is not None else scene.cfl * limit
+    dt_rule = _dt_rule(scene, limit)
     return (lite, None, pres, rho, h, dv, dt_rule, limit, dav, None, None, None, terms, pc, rc)
 
 
