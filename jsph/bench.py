@@ -357,8 +357,8 @@ def _time_rebuild(scene, search, carry) -> float:
 
 
 class _Frozen:
-    """A search whose ``update`` keeps the list: so a flop count holds the physics only
-    (XLA counts both branches of the rebuild's ``lax.cond``)."""
+    """A search whose ``update`` and ``rebuild`` keep the list: so a flop count holds the
+    physics only (XLA counts both branches of a rebuild's ``lax.cond``)."""
 
     def __init__(self, search):
         self._search = search
@@ -367,6 +367,9 @@ class _Frozen:
         return getattr(self._search, name)
 
     def update(self, x, nbrs, radius=None):
+        return nbrs
+
+    def rebuild(self, x, nbrs, radius=None):  # the ghost walls' rebuild, inside a lax.cond
         return nbrs
 
 

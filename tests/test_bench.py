@@ -47,6 +47,24 @@ def test_one_measured_point_is_consistent():
     assert r["rebuild_s"] > 0 and r["peak_rss_gb"] > 0
 
 
+def test_flop_count_is_per_pair_not_per_rebuild():
+    """The floor's flop count holds the physics only: per listed pair it is about the same
+    at 4x the particles.  (It once held the ghost walls' list rebuild, whose cost does not
+    follow the pairs: 811 flops per slot at 32^2 against 161 at 316^2.)"""
+    import jax.numpy as jnp
+
+    from jsph import integrate
+
+    per_pair = []
+    for side in (24, 48):
+        scene, p, params, search = bench._pulse_box(2, side, "float64")
+        carry = integrate.initial_carry(scene, search, p, params, 10.0)
+        idx = integrate.grid_list(carry.nbrs).idx
+        pairs = int(jnp.sum(idx < p.n + scene.walls.n_ghost))
+        per_pair.append(bench._force_flops(scene, search, carry, params) / pairs)
+    assert per_pair[1] == pytest.approx(per_pair[0], rel=0.15)
+
+
 def test_bench_cli_refuses_an_unknown_part():
     r = run_cli("bench", "--parts=first,speed")
     assert r.returncode == 2 and "Traceback" not in r.stderr
