@@ -238,8 +238,11 @@ def write_accuracy(out, rows: list[dict]) -> dict:
 # ----------------------------------------------------------------------------- throughput
 
 
-def _pulse_box(dim: int, n_side: int, dtype: str):
-    """A closed box (ghost walls) of gas at rest with a Gaussian pressure pulse (+50 %)."""
+def _pulse_box(dim: int, n_side: int, dtype: str, native: bool = False):
+    """A closed box (ghost walls) of gas at rest with a Gaussian pressure pulse (+50 %);
+    ``native``: the compiled pair sums (``jsph.native``)."""
+    import dataclasses
+
     import jax.numpy as jnp
     import numpy as np
 
@@ -253,34 +256,49 @@ def _pulse_box(dim: int, n_side: int, dtype: str):
     x = np.asarray(p.x)
     r2 = np.sum((x - 0.5) ** 2, axis=1)
     p = p._replace(e=jnp.asarray((1 + 0.5 * np.exp(-r2 / 0.02)) / 0.4, p.x.dtype))
-    return scene, p, params, search
+    return dataclasses.replace(scene, native=native), p, params, search
 
 
-def _tube(n: int, dtype: str):
+def _tube(n: int, dtype: str, native: bool = False):
     """The 1D Liu & Liu tube (default scheme) with about n moving particles."""
     from . import integrate
     from .scenes import shock_tube as st
 
     res = max(1, round(n / 400))
-    cfg = st.DEFAULT.replace(resolution=res, dtype=dtype)
+    cfg = st.DEFAULT.replace(resolution=res, dtype=dtype, native=native)
     scene, p, params = st.build(cfg)
     return scene, p, params, integrate.nb.SortedNeighbours()
 
 
-def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10) -> dict:
-    """Build, compile and time ``steps`` steps of the dim-D benchmark scene (this process)."""
+PATHS = ("native", "jax")  # the compiled pair sums (jsph.native), or XLA's
+
+
+def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10,
+                 path: str | None = None) -> dict:  # fmt: skip
+    """Build, compile and time ``steps`` steps of the dim-D benchmark scene (this process).
+
+    ``path``: ``"native"`` (the compiled pair sums), ``"jax"``, or None: native where it
+    compiles here.  The row says which ran (``path``; ``"jax, pair once"`` for a split list).
+    """
+    import dataclasses
+
     import jax
 
     jax.config.update("jax_enable_x64", dtype == "float64")
     import jax.numpy as jnp
 
-    from . import integrate
+    from . import integrate, native
 
+    if path is None:
+        path = "native" if native.available() else "jax"
+    if path not in PATHS:
+        raise ValueError(f"path must be one of {PATHS}, got {path!r}")
+    nat = path == "native"
     t0 = time.perf_counter()
     if dim == 1:
-        scene, p, params, search = _tube(n, dtype)
+        scene, p, params, search = _tube(n, dtype, nat)
     else:
-        scene, p, params, search = _pulse_box(dim, max(4, round(n ** (1 / dim))), dtype)
+        scene, p, params, search = _pulse_box(dim, max(4, round(n ** (1 / dim))), dtype, nat)
     carry = integrate.initial_carry(scene, search, p, params, 10.0)
     jax.block_until_ready(carry)
     setup = time.perf_counter() - t0
@@ -300,12 +318,16 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
     n_pts = carry.particles.n + (scene.walls.n_ghost if scene.walls and scene.walls.ghost else 0)
     pairs = int(jnp.sum(idx < n_pts))  # ordered pairs (a, b) listed: both sides of each
     evaluated = pairs  # pairs the step evaluates: each once with a split list
-    if integrate.pair_once(scene, carry.nbrs):
+    if not nat and integrate.pair_once(scene, carry.nbrs):
+        path = "jax, pair once"
         evaluated = int(jnp.sum(lst.half < n_pts)) + int(jnp.sum(lst.spill[:, 1] < n_pts))
     rebuilds = int(getattr(lst, "rebuilds", done)) - r0 if dim > 1 else done
     # one rebuild, timed alone (2D/3D: the grid search; 1D: the sort, every step)
     rebuild_s = _time_rebuild(scene, search, carry)
-    flops = _force_flops(scene, search, carry, params)
+    # the flops of the equations: on the native path, of their JAX form over the same
+    # ordered pairs (XLA cannot count inside a compiled call)
+    flop_scene = dataclasses.replace(scene, native=False, block_rows=None) if nat else scene
+    flops = _force_flops(flop_scene, search, carry, params)
     n_mob = int(jnp.sum(carry.particles.mobile))
     s_step = wall / done
     floor = flops / PEAK_FLOPS[dtype] if flops else None
@@ -313,6 +335,7 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10)
         "dim": dim,
         "n": n_mob,
         "dtype": dtype,
+        "path": path,
         "slots": list(idx.shape),
         "pairs": pairs,
         "setup_s": setup,
@@ -396,8 +419,10 @@ def _force_flops(scene, search, carry, params) -> float | None:
     return float(cost.get("flops", 0.0)) or None
 
 
-def _subprocess_point(dim: int, n: int, dtype: str, steps: int, timeout: float) -> dict:
+def _subprocess_point(dim: int, n: int, dtype: str, steps: int, timeout: float,
+                      path: str | None = None) -> dict:  # fmt: skip
     cmd = [sys.executable, "-m", "jsph.bench", "--point", str(dim), str(n), dtype, str(steps)]
+    cmd += [path] if path else []
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -408,9 +433,11 @@ def _subprocess_point(dim: int, n: int, dtype: str, steps: int, timeout: float) 
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def throughput(n_side: int = 46, dtype: str = "float32", steps: int = 30) -> dict:
-    """The 3D step at n_side^3 particles (46^3 = 97 336), in a fresh process."""
-    return _subprocess_point(3, n_side**3, dtype, steps, timeout=3600)
+def throughput(n_side: int = 46, dtype: str = "float32", steps: int = 30,
+               path: str | None = None) -> dict:  # fmt: skip
+    """The 3D step at n_side^3 particles (46^3 = 97 336), in a fresh process (``path``: see
+    ``measure_step``)."""
+    return _subprocess_point(3, n_side**3, dtype, steps, timeout=3600, path=path)
 
 
 SIZES = {1: (1_000, 10_000, 100_000, 1_000_000), 2: (1_000, 10_000, 100_000, 1_000_000),
@@ -450,7 +477,8 @@ def scaling(sizes=None, dtypes=("float64", "float32"), *, out=None, log=print,
 
 
 SCALING_COLUMNS = (
-    "dim", "n", "dtype", "pairs", "setup_s", "compile_s", "s_per_step", "particle_steps_per_s",
+    "dim", "n", "dtype", "path", "pairs", "setup_s", "compile_s", "s_per_step",
+    "particle_steps_per_s",
     "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair", "floor_s",
     "x_floor", "peak_rss_gb", "note", "date", "code",
 )  # fmt: skip
@@ -465,11 +493,11 @@ def write_scaling(out, rows: list[dict]) -> dict:
         w.writeheader()
         w.writerows(rows)
     head = (
-        "| dim | N | dtype | pairs | compile s | s/step | particle-steps/s | pairs/s "
+        "| dim | N | dtype | path | pairs | compile s | s/step | particle-steps/s | pairs/s "
         "| rebuilds/step | rebuild s | flops/pair | floor s | × floor | peak GB | note | date |"
     )
-    lines = [head, "|" + "---|" * 16]
-    keys = ("dim", "n", "dtype", "pairs", "compile_s", "s_per_step", "particle_steps_per_s",
+    lines = [head, "|" + "---|" * 17]
+    keys = ("dim", "n", "dtype", "path", "pairs", "compile_s", "s_per_step", "particle_steps_per_s",
             "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair",
             "floor_s", "x_floor", "peak_rss_gb", "note", "date")  # fmt: skip
     for r in rows:
@@ -541,9 +569,14 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
             f"{summary['first_result_warm_s']:.1f} s with the compilation cache warm"
         )
     if "throughput" in parts:
-        tp = throughput(n_side=22 if quick else 46, steps=20 if quick else 30)
+        side, steps = (22, 20) if quick else (46, 30)
+        tp = throughput(n_side=side, steps=steps)
         summary["throughput_3d"] = tp
         log("3D step: " + _line({k: tp.get(k) for k in SCALING_COLUMNS if k in tp}))
+        if tp.get("path") == "native":  # the same step on XLA's path, for comparison
+            tj = throughput(n_side=side, steps=steps, path="jax")
+            summary["throughput_3d_jax"] = tj
+            log("3D step, XLA: " + _line({k: tj.get(k) for k in SCALING_COLUMNS if k in tj}))
     if "accuracy" in parts:
         top = 3 if quick else 8
         if max_n is not None:
@@ -584,8 +617,10 @@ def _write_summary(path: Path, summary: dict, parts) -> None:
 
 
 if __name__ == "__main__":  # a single measured point, for scaling/throughput subprocesses
-    if len(sys.argv) == 6 and sys.argv[1] == "--point":
+    if len(sys.argv) in (6, 7) and sys.argv[1] == "--point":
         d, n, dt, st = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], int(sys.argv[5])
-        print(json.dumps(measure_step(d, n, dt, steps=st)))
+        print(json.dumps(measure_step(d, n, dt, steps=st, path=(sys.argv[6:] or [None])[0])))
     else:
-        sys.exit("usage: python -m jsph.bench --point DIM N DTYPE STEPS (see jsph bench)")
+        sys.exit(
+            "usage: python -m jsph.bench --point DIM N DTYPE STEPS [native|jax] (see jsph bench)"
+        )

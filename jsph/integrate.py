@@ -21,8 +21,8 @@ import numpy as np
 from jax import Array
 
 from . import boundaries as bd
+from . import native, physics
 from . import neighbours as nb
-from . import physics
 from .eos import Phases
 from .scene import Scene
 from .state import Params, Particles
@@ -120,8 +120,9 @@ class Forces(NamedTuple):
     pi: Array  # [R, K] Pi_ab (zeros without viscosity)
     gradh: physics.GradH | None  # own-h kernel gradients (h_mode "gradh" only)
     omega: Array | None  # [N] the grad-h factors Omega_a
-    g_e: BlockedTerms | tuple | None  # the pair terms heating needs: blocked forces, a
-    # BlockedTerms; pairs evaluated once, a PairOnceTerms per pair set; else None
+    g_e: BlockedTerms | NativeTerms | tuple | None  # the pair terms heating needs: blocked
+    # forces, a BlockedTerms; compiled ones, NativeTerms; pairs evaluated once, a
+    # PairOnceTerms per pair set; else None
     cols: Callable  # per-particle field -> neighbour columns (ghost images appended)
     cols_v: Callable  # vectors -> neighbour columns (images reflected; velocity=False: a
     # geometric vector, mirrored also at no-slip walls)
@@ -234,6 +235,9 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     include = None
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
+    if scene.native:
+        out = _native_forces(scene, p, params, h, nbrs.idx, xa, va, cols, m_cols, include)
+        return Forces(*out[:-2], cols, cols_v, m_cols, *out[-2:]), nbrs
     if pair_once(scene, nbrs):
         return _pair_once_forces(scene, p, params, h, grid_list(nbrs), xa, va, cols, cols_v,
                                  m_cols), nbrs  # fmt: skip
@@ -514,6 +518,45 @@ class BlockedTerms(NamedTuple):
     de_cond: Array | None  # [R] the conductivity's de_a/dt (at the forces' state)
 
 
+class NativeTerms(NamedTuple):
+    """What ``heating`` needs of the compiled forces (``jsph.native``)."""
+
+    s_e: Array  # [R, K] m_b t_ab (dW/dr)_ab / r_ab: de_a = 1/2 sum_b s_ab v_ab . x_ab (eq. 8)
+    x: Array  # [M, d] the columns' positions the forces were evaluated at
+
+
+def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, m_cols,
+                   include):  # fmt: skip
+    """``forces`` with the density and momentum pair sums compiled (``jsph.native``): the
+    same equations as ``_blocked_forces`` for the scenes ``Scene.native`` admits."""
+    n = p.n
+    nr = idx.shape[0]
+    hc = cols(h)
+    kern, dim = scene.kernel, scene.dim
+    rho_rows = native.density(xa, hc, m_cols, idx, kernel=kern, dim=dim, include=include)
+    rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)  # eq. (6)
+    pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
+    acc, mu_max, s_e = native.momentum(
+        xa, va, hc, m_cols, pc / rc**2, rc, cols(c), idx, alpha=params.alpha,
+        beta=params.beta, eps=params.eps, kernel=kern, dim=dim, viscous=scene.viscosity,
+        own=scene.energy_form == "own", include=include,
+    )  # fmt: skip
+    listed = idx < xa.shape[0]
+    mask = listed if include is None else listed & physics.gather(include, idx)
+    lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
+    dv = _accelerations(scene, p, acc)
+    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
+                      params.beta)  # fmt: skip
+    dt_rule = _dt_rule(scene, limit)
+    terms = NativeTerms(s_e, xa)
+    return (lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, terms, pc, rc)
+
+
+def _native_heating(f: Forces, v: Array, dim: int) -> Array:
+    """de_a/dt = 1/2 sum_b s_ab v_ab . x_ab of ``_native_forces``.  # eq. (8)"""
+    return native.heating(f.g_e.x, f.cols_v(v), f.g_e.s_e, f.pairs.j, dim=dim)
+
+
 def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, m_cols,
                     include):  # fmt: skip
     """``forces`` over blocks of ``scene.block_rows`` rows (``lax.map``), so that the pair
@@ -608,6 +651,8 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
     if scene.energy:
         if isinstance(f.g_e, BlockedTerms):  # de_a = 1/2 sum_b g_ab . v_ab
             de = 0.5 * _blocked_sum(f, f.g_e.g_e, v)
+        elif isinstance(f.g_e, NativeTerms):
+            de = _native_heating(f, v, scene.dim)
         elif isinstance(f.g_e, tuple):  # pairs evaluated once
             de = _pair_once_heating(f, v, f.pairs.j.shape[0])
         elif f.gradh is not None:  # its energy equation is the own-pressure form
@@ -689,6 +734,13 @@ def _first_bad(p: Particles) -> tuple[Array, Array, Array]:
     return per_field.any(), field.astype(jnp.int32), jnp.argmax(bad[field]).astype(jnp.int32)
 
 
+def time_tolerance(dtype) -> float:
+    """The relative distance to t_end at which a run counts as arrived: 1e-12, or 8 float32
+    epsilons in float32, where t + (t_end - t) can round back to t and a run would never
+    arrive (a float32 shock tube once stepped forever 1e-9 short of t_end)."""
+    return max(1e-12, 8 * float(jnp.finfo(dtype).eps))
+
+
 def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
     """A pure leap-frog step (drift-kick-drift) that conserves total energy exactly.
 
@@ -706,7 +758,7 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
     def step(carry: Carry, params: Params) -> Carry:
         p = carry.particles
         rem = carry.t_end - p.t
-        active = rem > 1e-12 * carry.t_end
+        active = rem > time_tolerance(p.t.dtype) * carry.t_end
         dt = jnp.minimum(carry.dt_next, rem)
         dt = jnp.where(rem - dt < 1e-6 * dt, rem, dt)  # no sliver of a last step
         dt = jnp.where(active, dt, 0.0)
@@ -1133,7 +1185,8 @@ def run(
     compile_s = wall = warmup_s = 0.0
     rebuilds = 0
     courant = 0.0
-    while float(carry.particles.t) < t_end * (1 - 1e-12):
+    tol = time_tolerance(carry.particles.t.dtype)
+    while float(carry.particles.t) < t_end * (1 - tol):
         fn, cs = compile_chunk(scene, search, chunk, carry, params)
         compile_s += cs
         if warmup and cs > 0:  # a new executable: its first call, discarded
@@ -1169,7 +1222,7 @@ def run(
         rebuilds += _rebuilds(new.nbrs) - _rebuilds(carry.nbrs)
         carry = new
         t_now = float(carry.particles.t)
-        last = t_now >= t_end * (1 - 1e-12)
+        last = t_now >= t_end * (1 - tol)
         if taking and (last or frame_dt is None or t_now >= last_t[0] + frame_dt):
             take(carry)
         if progress is not None:

@@ -61,6 +61,10 @@ class Scene:
         (``physics.surface_tension_acceleration``, coefficient ``Params.sigma``).
     block_rows : evaluate the pair sums in blocks of this many rows (``integrate.blocked``
         says which scenes can), or None for whole [R, K] arrays.
+    native : evaluate the density and momentum pair sums with jsph's compiled C++ passes
+        (``jsph.native``: one loop per pass, on all cores; gradients those of the JAX
+        equations).  For the cubic, quintic or Wendland kernel, summation density, the pair
+        mean h, one phase and no term beyond viscosity and energy; walls only as ghosts.
     """
 
     dim: int = 1
@@ -87,6 +91,7 @@ class Scene:
     surface_tension: bool = False  # continuum surface force between two phases (Params.sigma)
     drive: tuple[float, ...] | None = None  # an imposed uniform -grad p (Pa/m), per axis
     damping: float | None = None  # relaxation time tau of a -v / tau damping (settling runs)
+    native: bool = False  # compiled density and momentum passes (jsph.native)
 
     def __post_init__(self):
         if self.dim not in (1, 2, 3):
@@ -132,3 +137,32 @@ class Scene:
             raise ValueError("delta_sph=True needs density='continuity' (it diffuses eq. 7)")
         if not self.eta > 0:
             raise ValueError(f"eta must be positive, got eta={self.eta}")
+        if self.native:
+            self._check_native()
+
+    def _check_native(self):
+        """native=True covers the plain gas or water scheme: name what it does not cover."""
+        from .native import KERNELS
+
+        w = self.walls
+        unsupported = {
+            f"kernel {self.kernel.name!r} (native: {', '.join(KERNELS)})": self.kernel.name
+            not in KERNELS,
+            f"density={self.density!r}": self.density != "summation",
+            f"h_mode={self.h_mode!r}": self.h_mode == "gradh",
+            "several phases": isinstance(self.eos, Phases),
+            "switch": self.switch,
+            "conductivity": self.conductivity,
+            "laminar": self.laminar,
+            "delta_sph": self.delta_sph,
+            "penalty": self.penalty,
+            "surface_tension": self.surface_tension,
+            "drive": self.drive is not None,
+            "damping": self.damping is not None,
+            "wall particles (lj or dynamic walls)": w is not None and (w.lj or w.dynamic),
+        }
+        bad = [name for name, on in unsupported.items() if on]
+        if bad:
+            raise ValueError(
+                f"native=True does not cover {', '.join(bad)}: set native=False for this scene"
+            )

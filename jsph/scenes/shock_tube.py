@@ -67,6 +67,8 @@ class ShockTube:
         leaves a gap of dxl + dxr at the diaphragm) or ``"centred"`` (each particle at the
         centre of its cell: the gap is (dxl + dxr) / 2, no density hole at the diaphragm).
     t_end, window : the end time and the x-range over which L1 errors are measured.
+    native : the density and momentum pair sums in jsph's compiled passes (``jsph.native``;
+        not with the switch, grad-h, continuity density or conductivity).
     """
 
     left: tuple[float, float, float] = (1.0, 0.0, 1.0)
@@ -96,6 +98,7 @@ class ShockTube:
     energy_form: str = "symmetric"
     window: tuple[float, float] = (-0.4, 0.4)
     dtype: str = "float64"
+    native: bool = False
 
     def replace(self, **changes) -> ShockTube:
         return dataclasses.replace(self, **changes)
@@ -312,6 +315,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         # row blocks keep a block's pair arrays in cache (integrate.blocked): at 51 200
         # particles (default scheme, one core) 29.1 against 36-40 ms per step
         block_rows=1024,
+        native=cfg.native,
     )
     c = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     params = Params(

@@ -1,0 +1,329 @@
+"""Compiled pair sums for the CPU: the density and momentum passes in C++ (``native_pairs.cc``).
+
+XLA's CPU backend evaluates SPH's pair terms as about 25 separate loops over [R, K] arrays
+(it does not repeat a division or a square root for two consumers), about 1 ns per element
+per loop.  ``native_pairs.cc`` keeps each pair's terms in registers, one loop per pass,
+rows split over the cores with OpenMP.  It is called through XLA's FFI (``jax.ffi``).
+
+The forward passes are compiled; the gradients are those of the same equations written in
+JAX (``physics``), through ``jax.custom_vjp``: the backward pass re-evaluates them.  So
+``jax.grad`` through a rollout works as on the JAX path (reverse mode; no ``jax.jvp``).
+
+The library is compiled on first use with the machine's C++ compiler (``$CXX``, else
+``g++``) into ``$JSPH_NATIVE_DIR`` (default ``~/.cache/jsph/native``), keyed by the source,
+the flags and jax's version; ``available()`` says whether that worked and
+``why_unavailable()`` why not.
+
+Functions
+---------
+density : rho_a = m_a W(0, h_a) + sum_b m_b W_ab                          # eq. (6)
+momentum : dv_a = -sum_b m_b t_ab grad_a W_ab, Pi_ab in t_ab              # eqs. (5), (9)-(11)
+heating : de_a = 1/2 sum_b s_ab u_ab . x_ab with momentum's pair factors    # eq. (8)
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from . import kernels, physics
+
+__all__ = ["KERNELS", "available", "why_unavailable", "density", "momentum", "heating"]
+
+SOURCE = Path(__file__).with_name("native_pairs.cc")
+KERNELS = {"cubic": 0, "quintic": 1, "wendland": 2}  # the ids of native_pairs.cc
+FLAGS = (
+    "-O3",
+    "-march=native",
+    "-fno-math-errno",
+    "-fno-trapping-math",
+    "-fopenmp",
+    "-shared",
+    "-fPIC",
+    "-std=c++17",
+)
+
+_state: dict = {}
+
+
+def _cache_dir() -> Path:
+    return Path(os.environ.get("JSPH_NATIVE_DIR") or Path.home() / ".cache" / "jsph" / "native")
+
+
+def _build() -> Path:
+    """Compile ``native_pairs.cc`` (once per source, flags and jax version) and return it."""
+    cxx = os.environ.get("CXX", "g++")
+    if shutil.which(cxx) is None:
+        raise RuntimeError(f"no C++ compiler {cxx!r} on PATH (set $CXX)")
+    src = SOURCE.read_bytes()
+    key = hashlib.sha256(src + " ".join((cxx, *FLAGS, jax.__version__)).encode()).hexdigest()
+    lib = _cache_dir() / f"jsph_pairs_{key[:16]}.so"
+    if lib.exists():
+        return lib
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:  # build, then move: no torn file
+        out = Path(tmp) / lib.name
+        cmd = [cxx, *FLAGS, "-isystem", jax.ffi.include_dir(), str(SOURCE), "-o", str(out)]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
+        os.replace(out, lib)
+    return lib
+
+
+def _load() -> bool:
+    if "ok" in _state:
+        return _state["ok"]
+    try:
+        lib = ctypes.cdll.LoadLibrary(str(_build()))
+        for name in ("Density", "Momentum", "Heating"):
+            for dt in ("F32", "F64"):
+                fn = getattr(lib, f"Jsph{name}{dt}")
+                jax.ffi.register_ffi_target(
+                    f"jsph_{name.lower()}_{dt.lower()}", jax.ffi.pycapsule(fn), platform="cpu"
+                )
+        _state.update(ok=True, lib=lib, why=None)
+    except (OSError, RuntimeError, AttributeError) as err:
+        _state.update(ok=False, why=str(err))
+    return _state["ok"]
+
+
+def available() -> bool:
+    """Whether the compiled pair sums can run here (compiles them on the first call)."""
+    return _load()
+
+
+def why_unavailable() -> str | None:
+    """Why ``available()`` is False (the compiler's message), or None."""
+    _load()
+    return _state.get("why")
+
+
+def _target(name: str, dtype) -> str:
+    if not _load():
+        raise RuntimeError(f"jsph's compiled pair sums are unavailable: {_state['why']}")
+    return f"jsph_{name}_{'f64' if jnp.dtype(dtype) == jnp.float64 else 'f32'}"
+
+
+class _Coef(NamedTuple):  # what physics.viscosity reads of Params
+    alpha: Array
+    beta: Array
+    eps: Array
+
+
+def _geometry(kname: str, dim: int, x, h, inc, idx) -> physics.Pairs:
+    return physics.geometry(x, h, idx, kernels.get(kname), dim, include=inc > 0)
+
+
+# ---- density ---------------------------------------------------------------------------
+
+
+def _density_ref(kname: str, dim: int, x, h, m, inc, idx) -> Array:
+    """The JAX form of ``density`` (its gradient is the compiled pass's)."""
+    pairs = _geometry(kname, dim, x, h, inc, idx)
+    return physics.summation_density(pairs, m, h, kernels.get(kname), dim)
+
+
+def _density_call(kname: str, dim: int, x, h, m, inc, idx) -> Array:
+    call = jax.ffi.ffi_call(
+        _target("density", x.dtype),
+        jax.ShapeDtypeStruct(idx.shape[:1], x.dtype),
+        vmap_method="sequential",
+    )
+    sigma = kernels.get(kname).sigma(dim)
+    pts = jnp.concatenate([x, h[:, None], m[:, None], inc[:, None]], axis=1)
+    return call(pts, idx.astype(jnp.int32), dim=np.int64(dim),
+                kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma))  # fmt: skip
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
+def _density(kname, dim, x, h, m, inc, idx):
+    return _density_call(kname, dim, x, h, m, inc, idx)
+
+
+def _density_fwd(kname, dim, x, h, m, inc, idx):
+    return _density_call(kname, dim, x, h, m, inc, idx), (x, h, m, inc, idx)
+
+
+def _density_bwd(kname, dim, res, g):
+    x, h, m, inc, idx = res
+    _, vjp = jax.vjp(lambda x_, h_, m_: _density_ref(kname, dim, x_, h_, m_, inc, idx), x, h, m)
+    return (*vjp(g), None, None)
+
+
+_density.defvjp(_density_fwd, _density_bwd)
+
+
+def density(x: Array, h: Array, m: Array, idx: Array, *, kernel: kernels.Kernel, dim: int,
+            include: Array | None = None) -> Array:  # fmt: skip
+    """rho_a = m_a W(0, h_a) + sum_b m_b W(r_ab, h_ab) for the rows of ``idx``.  # eq. (6)
+
+    Parameters
+    ----------
+    x, h, m : [M, d], [M], [M] the points (particles, then any images): positions,
+        smoothing lengths, masses.
+    idx : [R, K] neighbour list of the first R points; M marks an empty slot.
+    kernel, dim : the kernel (cubic, quintic or Wendland C2) and the dimension.
+    include : [M] bool, the points that take part in the sums (default all).
+
+    Returns
+    -------
+    [R] the summation density, h_ab = (h_a + h_b) / 2, as ``physics.summation_density``.
+    """
+    inc = jnp.ones_like(h) if include is None else include.astype(h.dtype)
+    return _density(kernel.name, dim, x, h, m, inc, idx)
+
+
+# ---- momentum --------------------------------------------------------------------------
+
+
+def _momentum_ref(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coef):
+    """The JAX form of ``momentum``: acceleration, mu_max and the energy's pair factors."""
+    pairs = _geometry(kname, dim, x, h, inc, idx)
+    t_ab = physics.rows(q, pairs)[:, None] + physics.gather(q, idx)
+    mu_max = jnp.zeros(idx.shape[0], x.dtype)
+    if viscous:
+        pi, mu = physics.viscosity(pairs, v, rho, c, _Coef(*coef))
+        t_ab = t_ab + pi
+        mu_max = jnp.max(mu, axis=1)
+    acc = physics.momentum_rate(pairs, m, t_ab)
+    t_e = t_ab - physics.gather(q, idx) + physics.rows(q, pairs)[:, None] if own else t_ab
+    dwdr = jnp.where(pairs.mask, kernels.get(kname).dw_dr(pairs.r, pairs.h, dim), 0.0)
+    s_e = physics.gather(m, idx) * jnp.where(pairs.mask, t_e, 0.0) * dwdr / pairs.r
+    return acc, mu_max, s_e
+
+
+def _momentum_call(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coef):
+    r, k = idx.shape
+    call = jax.ffi.ffi_call(
+        _target("momentum", x.dtype),
+        (
+            jax.ShapeDtypeStruct((r, dim), x.dtype),
+            jax.ShapeDtypeStruct((r,), x.dtype),
+            jax.ShapeDtypeStruct((r, k), x.dtype),
+        ),
+        vmap_method="sequential",
+    )
+    sigma = kernels.get(kname).sigma(dim)
+    pts = jnp.concatenate([x, v, jnp.stack([h, m, q, rho, c, inc], axis=1)], axis=1)
+    return call(pts, idx.astype(jnp.int32), coef, dim=np.int64(dim),
+                kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma), viscous=viscous,
+                own=own)  # fmt: skip
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2, 3))
+def _momentum(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coef):
+    return _momentum_call(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coef)
+
+
+def _momentum_fwd(kname, dim, viscous, own, *args):
+    return _momentum_call(kname, dim, viscous, own, *args), args
+
+
+def _momentum_bwd(kname, dim, viscous, own, res, g):
+    x, v, h, m, q, rho, c, inc, idx, coef = res
+
+    def ref(x_, v_, h_, m_, q_, rho_, c_, coef_):
+        return _momentum_ref(kname, dim, viscous, own, x_, v_, h_, m_, q_, rho_, c_, inc, idx,
+                             coef_)  # fmt: skip
+
+    _, vjp = jax.vjp(ref, x, v, h, m, q, rho, c, coef)
+    gx, gv, gh, gm, gq, grho, gc, gcoef = vjp(g)
+    return gx, gv, gh, gm, gq, grho, gc, None, None, gcoef
+
+
+_momentum.defvjp(_momentum_fwd, _momentum_bwd)
+
+
+def momentum(x: Array, v: Array, h: Array, m: Array, q: Array, rho: Array, c: Array,
+             idx: Array, *, alpha, beta, eps, kernel: kernels.Kernel, dim: int,
+             viscous: bool = True, own: bool = False,
+             include: Array | None = None) -> tuple[Array, Array, Array]:  # fmt: skip
+    """The momentum equation's pair sum, with Monaghan's viscosity, for the rows of ``idx``.
+
+        t_ab = q_a + q_b + Pi_ab,  q = P / rho^2                      # eq. (5) bracket
+        Pi_ab = (-alpha c_ab phi_ab + beta phi_ab^2) / rho_ab  if v_ab . x_ab < 0   # eq. (9)
+        phi_ab = h_ab v_ab . x_ab / (r_ab^2 + (eps h_ab)^2)             # eq. (10)
+        dv_a = -sum_b m_b t_ab grad_a W_ab                              # eqs. (5), (11)
+
+    Parameters
+    ----------
+    x, v, h, m, q, rho, c : per point [M, ...]: position, velocity, smoothing length, mass,
+        P / rho^2, density and sound speed.
+    idx : [R, K] neighbour list of the first R points; M marks an empty slot.
+    alpha, beta, eps : the viscosity's coefficients (differentiable).
+    viscous : include Pi_ab.  own : the energy bracket t^e_ab = 2 q_a + Pi_ab instead of t_ab.
+
+    Returns
+    -------
+    acc : [R, d] the pair sum above.
+    mu_max : [R] max_b (-phi_ab) over approaching pairs (0 if none), for the time step.
+    s_e : [R, K] m_b t^e_ab (dW/dr)_ab / r_ab, so that with any velocities u
+        de_a/dt = 1/2 sum_b s_ab u_ab . x_ab  (eq. 8; ``heating``).
+    """
+    inc = jnp.ones_like(h) if include is None else include.astype(h.dtype)
+    coef = jnp.stack([jnp.asarray(a, x.dtype) for a in (alpha, beta, eps)])
+    return _momentum(kernel.name, dim, bool(viscous), bool(own), x, v, h, m, q, rho, c, inc,
+                     idx, coef)  # fmt: skip
+
+
+# ---- heating ---------------------------------------------------------------------------
+
+
+def _heating_ref(dim: int, x, u, s_e, idx) -> Array:
+    """The JAX form of ``heating``."""
+    probe = physics.Pairs(idx, None, None, None, None, None, None, None)
+    uab = physics.rows(u, probe)[:, None, :] - physics.gather(u, idx)
+    xab = physics.rows(x, probe)[:, None, :] - physics.gather(x, idx)
+    return 0.5 * jnp.sum(s_e * jnp.sum(uab * xab, axis=-1), axis=1)
+
+
+def _heating_call(dim: int, x, u, s_e, idx) -> Array:
+    call = jax.ffi.ffi_call(
+        _target("heating", x.dtype),
+        jax.ShapeDtypeStruct(idx.shape[:1], x.dtype),
+        vmap_method="sequential",
+    )
+    return call(jnp.concatenate([x, u], axis=1), idx.astype(jnp.int32), s_e, dim=np.int64(dim))
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0,))
+def _heating(dim, x, u, s_e, idx):
+    return _heating_call(dim, x, u, s_e, idx)
+
+
+def _heating_fwd(dim, x, u, s_e, idx):
+    return _heating_call(dim, x, u, s_e, idx), (x, u, s_e, idx)
+
+
+def _heating_bwd(dim, res, g):
+    x, u, s_e, idx = res
+    _, vjp = jax.vjp(lambda x_, u_, s_: _heating_ref(dim, x_, u_, s_, idx), x, u, s_e)
+    return (*vjp(g), None)
+
+
+_heating.defvjp(_heating_fwd, _heating_bwd)
+
+
+def heating(x: Array, u: Array, s_e: Array, idx: Array, *, dim: int) -> Array:
+    """de_a/dt = 1/2 sum_b s_ab u_ab . x_ab for the rows of ``idx``.  # eq. (8)
+
+    Parameters
+    ----------
+    x, u : [M, d] the points' positions (as at ``momentum``) and velocities.
+    s_e : [R, K] ``momentum``'s pair factors m_b t^e_ab (dW/dr)_ab / r_ab (0 off the list).
+    idx : [R, K] the neighbour list ``momentum`` was given.
+    """
+    return _heating(dim, x, u, s_e, idx)

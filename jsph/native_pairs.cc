@@ -1,0 +1,343 @@
+// jsph's compiled pair sums: the summation density (eq. 6), the momentum (eq. 5) with
+// Monaghan's artificial viscosity (eqs. 9-11) and the energy (eq. 8), each one loop over a
+// row's listed pairs.
+//
+// The same equations as jsph/physics.py (geometry, summation_density, pressure_term,
+// viscosity, momentum_rate), for a dense neighbour list idx[R, K] (M marks an empty slot)
+// over M points.  Called from jsph/native.py through XLA's FFI; the gradients are those of
+// the JAX functions (jax.custom_vjp), so this file holds forward passes only.
+//
+// Why: XLA's CPU backend evaluates the pair terms as about 25 separate loops over [R, K]
+// arrays (it will not repeat a division or a square root for two consumers), about 1 ns per
+// element per loop; here each pair's terms stay in registers.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+
+#include "xla/ffi/api/ffi.h"
+
+namespace ffi = xla::ffi;
+
+namespace {
+
+enum KernelId : int64_t { CUBIC = 0, QUINTIC = 1, WENDLAND = 2 };
+
+template <typename T, int KER, int D>
+struct Kern {
+  // f(q) and df/dq of jsph/kernels.py (sigma and the powers of h applied by the caller)
+  static inline void f_df(T q, T& f, T& df) {
+    if constexpr (KER == CUBIC) {
+      T a = std::max(T(2) - q, T(0)), b = std::max(T(1) - q, T(0));
+      f = T(0.25) * a * a * a - b * b * b;
+      df = T(-0.75) * a * a + T(3) * b * b;
+    } else if constexpr (KER == QUINTIC) {
+      T a = std::max(T(3) - q, T(0)), b = std::max(T(2) - q, T(0)),
+        c = std::max(T(1) - q, T(0));
+      T a2 = a * a, b2 = b * b, c2 = c * c;
+      T a4 = a2 * a2, b4 = b2 * b2, c4 = c2 * c2;
+      f = a4 * a - T(6) * b4 * b + T(15) * c4 * c;
+      df = T(-5) * (a4 - T(6) * b4 + T(15) * c4);
+    } else {  // Wendland C2, u = (1 - q/2)_+
+      T u = std::max(T(1) - T(0.5) * q, T(0));
+      if constexpr (D == 1) {
+        f = u * u * u * (T(1) + T(1.5) * q);
+        df = T(-1.5) * u * u * (T(1) + T(1.5) * q) + T(1.5) * u * u * u;
+      } else {
+        T u3 = u * u * u;
+        f = u3 * u * (T(1) + T(2) * q);
+        df = T(-2) * u3 * (T(1) + T(2) * q) + T(2) * u3 * u;
+      }
+    }
+  }
+};
+
+template <typename T, int D>
+inline T ipow(T h) {  // h^D
+  if constexpr (D == 1) return h;
+  if constexpr (D == 2) return h * h;
+  return h * h * h;
+}
+
+// the row's slots up to its last listed one (lists are mostly left-packed: the empty tail of
+// a row is skipped, whatever the order of the slots before it)
+inline int64_t listed_prefix(const int32_t* row, int64_t K, int64_t M) {
+  int64_t n = K;
+  while (n > 0 && row[n - 1] >= M) --n;
+  return n;
+}
+
+// rho_a = m_a W(0, h_a) + sum_b m_b W(r_ab, h_ab)                 # eq. (6)
+// pts[M, D + 3]: x (D), h, m, include -- one row per point, so a neighbour is one load
+template <typename T, int KER, int D>
+void density(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T sigma,
+             T* rho) {
+  constexpr int W = D + 3;
+#pragma omp parallel for schedule(static)
+  for (int64_t a = 0; a < R; ++a) {
+    T f0, df0;
+    Kern<T, KER, D>::f_df(T(0), f0, df0);
+    const T* pa = pts + a * W;
+    const T ha = pa[D];
+    T s = pa[D + 1] * (sigma / ipow<T, D>(ha) * f0);
+    const int32_t* row = idx + a * K;
+    // no branch in the loop, so that it runs in SIMD lanes: an empty or excluded slot reads
+    // point 0 and is weighted by 0
+    const int64_t n = listed_prefix(row, K, M);
+#pragma omp simd reduction(+ : s)
+    for (int64_t k = 0; k < n; ++k) {
+      const int32_t b = row[k];
+      const bool listed = b < M;
+      const T* pb = pts + int64_t(listed ? b : 0) * W;
+      const T on = (listed & (pb[D + 2] != T(0))) ? T(1) : T(0);
+      T r2 = 0, r;
+      for (int d = 0; d < D; ++d) {
+        T dx = pa[d] - pb[d];
+        r2 += dx * dx;
+      }
+      if constexpr (D == 1) {
+        r = std::fabs(pa[0] - pb[0]);
+      } else {
+        r = std::sqrt(r2);
+      }
+      const T hab = T(0.5) * (ha + pb[D]);
+      T f, df;
+      Kern<T, KER, D>::f_df(r / hab, f, df);
+      s += on * pb[D + 1] * (sigma / ipow<T, D>(hab) * f);
+    }
+    rho[a] = s;
+  }
+}
+
+// dv_a = -sum_b m_b t_ab grad_a W_ab, t_ab = q_a + q_b + Pi_ab, q = P / rho^2  # eqs. (5), (11)
+// Pi_ab = (-alpha c_ab phi_ab + beta phi_ab^2) / rho_ab when v_ab . x_ab < 0     # eq. (9)
+// phi_ab = h_ab v_ab . x_ab / (r_ab^2 + (eps h_ab)^2)                          # eq. (10)
+// Also mu_a = max_b (-phi_ab) over approaching pairs (0 if none), for the time step, and
+// the energy's pair factors s_ab = m_b t^e_ab (dW/dr)_ab / r_ab (t^e = t, or 2 q_a + Pi_ab:
+// "own"), so that de_a/dt = 1/2 sum_b s_ab v_ab . x_ab (eq. 8) with any velocities.
+// The viscosity is evaluated for every pair and selected, not branched on: whether a pair
+// approaches is close to random across a row, and a mispredicted branch costs more.
+template <typename T, int KER, int D>
+void momentum(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T sigma,
+              T alpha, T beta, T eps, bool viscous, bool own, T* acc, T* mu_out, T* se) {
+  // pts[M, 2 D + 6]: x (D), v (D), h, m, q = P / rho^2, rho, c, include
+  constexpr int W = 2 * D + 6, H = 2 * D;
+  const T e2 = eps * eps;
+#pragma omp parallel for schedule(static)
+  for (int64_t a = 0; a < R; ++a) {
+    T acc_a[D] = {};
+    T mu = 0;
+    const T* pa = pts + a * W;
+    const T ha = pa[H], qa = pa[H + 2], ra = pa[H + 3], ca = pa[H + 4];
+    const int32_t* row = idx + a * K;
+    T* s_row = se + a * K;
+    T ax = 0, ay = 0, az = 0;  // acc_a, one scalar per axis (SIMD reductions)
+    // no branch in the loop, so that it runs in SIMD lanes: an empty or excluded slot reads
+    // point 0, at a safe distance, and is weighted by 0
+    const int64_t n = listed_prefix(row, K, M);
+    for (int64_t k = n; k < K; ++k) s_row[k] = T(0);
+#pragma omp simd reduction(+ : ax, ay, az) reduction(max : mu)
+    for (int64_t k = 0; k < n; ++k) {
+      const int32_t b = row[k];
+      const bool listed = b < M;
+      const T* pb = pts + int64_t(listed ? b : 0) * W;
+      const bool on = listed & (pb[H + 5] != T(0));
+      T dx[D], r2 = 0, vx = 0;
+      for (int d = 0; d < D; ++d) {
+        dx[d] = pa[d] - pb[d];
+        r2 += dx[d] * dx[d];
+        vx += (pa[D + d] - pb[D + d]) * dx[d];
+      }
+      T r;
+      if constexpr (D == 1) {
+        r = std::fabs(dx[0]);
+      } else {
+        r = std::sqrt(r2);
+      }
+      r = on ? r : T(1);
+      const T hab = T(0.5) * (ha + pb[H]), qb = pb[H + 2];
+      T f, df;
+      Kern<T, KER, D>::f_df(r / hab, f, df);
+      const T dwdr = sigma / (ipow<T, D>(hab) * hab) * df;
+      T t = qa + qb;
+      if (viscous) {
+        const T phi = hab * vx / (r * r + e2 * hab * hab);
+        const T cab = T(0.5) * (ca + pb[H + 4]);
+        const T rab = T(0.5) * (ra + pb[H + 3]);
+        const bool in = on & (vx < T(0));
+        t += in ? (-alpha * cab * phi + beta * phi * phi) / rab : T(0);
+        mu = std::max(mu, in ? -phi : T(0));
+      }
+      const T te = own ? (t - qb + qa) : t;
+      const T s = on ? dwdr / r * pb[H + 1] : T(0);  // m_b (dW/dr) / r, 0 off the list
+      ax -= s * t * dx[0];
+      if constexpr (D > 1) ay -= s * t * dx[1];
+      if constexpr (D > 2) az -= s * t * dx[2];
+      s_row[k] = te * s;
+    }
+    acc_a[0] = ax;
+    if constexpr (D > 1) acc_a[1] = ay;
+    if constexpr (D > 2) acc_a[2] = az;
+    for (int d = 0; d < D; ++d) acc[a * D + d] = acc_a[d];
+    mu_out[a] = mu;
+  }
+}
+
+// de_a/dt = 1/2 sum_b s_ab u_ab . x_ab with the factors s of momentum()        # eq. (8)
+// pts[M, 2 D]: x (D), u (D)
+template <typename T, int D>
+void heating(const T* pts, const int32_t* idx, const T* se, int64_t R, int64_t K, int64_t M,
+             T* de) {
+  constexpr int W = 2 * D;
+#pragma omp parallel for schedule(static)
+  for (int64_t a = 0; a < R; ++a) {
+    const T* pa = pts + a * W;
+    const int32_t* row = idx + a * K;
+    const T* s_row = se + a * K;
+    const int64_t n = listed_prefix(row, K, M);
+    T sum = 0;
+#pragma omp simd reduction(+ : sum)
+    for (int64_t k = 0; k < n; ++k) {
+      const int32_t b = row[k];
+      const T* pb = pts + int64_t(b < M ? b : 0) * W;
+      T ux = 0;
+      for (int d = 0; d < D; ++d) ux += (pa[D + d] - pb[D + d]) * (pa[d] - pb[d]);
+      sum += s_row[k] * ux;  // s is 0 off the list
+    }
+    de[a] = T(0.5) * sum;
+  }
+}
+
+template <typename T, int KER, typename... A>
+bool density_dim(int64_t dim, A... args) {
+  if (dim == 1) density<T, KER, 1>(args...);
+  else if (dim == 2) density<T, KER, 2>(args...);
+  else if (dim == 3) density<T, KER, 3>(args...);
+  else return false;
+  return true;
+}
+
+template <typename T, int KER, typename... A>
+bool momentum_dim(int64_t dim, A... args) {
+  if (dim == 1) momentum<T, KER, 1>(args...);
+  else if (dim == 2) momentum<T, KER, 2>(args...);
+  else if (dim == 3) momentum<T, KER, 3>(args...);
+  else return false;
+  return true;
+}
+
+// the row width of the packed points: a check that the caller packed for this dim
+inline bool width_ok(int64_t w, int64_t dim, int64_t per_dim, int64_t extra) {
+  return dim >= 1 && dim <= 3 && w == per_dim * dim + extra;
+}
+
+template <ffi::DataType DT>
+ffi::Error DensityImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx,
+                       ffi::ResultBuffer<DT> rho, int64_t dim, int64_t kernel, double sigma) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || !width_ok(ps[1], dim, 1, 3))
+    return ffi::Error::InvalidArgument("points must be [M, dim + 3]");
+  const int64_t R = shape[0], K = shape[1], M = ps[0];
+  const T* p = pts.typed_data();
+  const int32_t* ix = idx.typed_data();
+  T* out = rho->typed_data();
+  bool ok = false;
+  if (kernel == CUBIC) ok = density_dim<T, CUBIC>(dim, p, ix, R, K, M, T(sigma), out);
+  if (kernel == QUINTIC) ok = density_dim<T, QUINTIC>(dim, p, ix, R, K, M, T(sigma), out);
+  if (kernel == WENDLAND) ok = density_dim<T, WENDLAND>(dim, p, ix, R, K, M, T(sigma), out);
+  if (!ok) return ffi::Error::InvalidArgument("unsupported kernel or dimension");
+  return ffi::Error::Success();
+}
+
+template <ffi::DataType DT>
+ffi::Error MomentumImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buffer<DT> coef,
+                        ffi::ResultBuffer<DT> acc, ffi::ResultBuffer<DT> mu,
+                        ffi::ResultBuffer<DT> se, int64_t dim, int64_t kernel, double sigma,
+                        bool viscous, bool own) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || !width_ok(ps[1], dim, 2, 6))
+    return ffi::Error::InvalidArgument("points must be [M, 2 dim + 6]");
+  if (coef.element_count() != 3)
+    return ffi::Error::InvalidArgument("coef must be (alpha, beta, eps)");
+  const int64_t R = shape[0], K = shape[1], M = ps[0];
+  const T* cf = coef.typed_data();
+  bool ok = false;
+#define JSPH_MOMENTUM(KER)                                                                 \
+  ok = momentum_dim<T, KER>(dim, pts.typed_data(), idx.typed_data(), R, K, M, T(sigma),    \
+                            cf[0], cf[1], cf[2], viscous, own, acc->typed_data(),          \
+                            mu->typed_data(), se->typed_data())
+  if (kernel == CUBIC) JSPH_MOMENTUM(CUBIC);
+  if (kernel == QUINTIC) JSPH_MOMENTUM(QUINTIC);
+  if (kernel == WENDLAND) JSPH_MOMENTUM(WENDLAND);
+#undef JSPH_MOMENTUM
+  if (!ok) return ffi::Error::InvalidArgument("unsupported kernel or dimension");
+  return ffi::Error::Success();
+}
+
+template <ffi::DataType DT>
+ffi::Error HeatingImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buffer<DT> se,
+                       ffi::ResultBuffer<DT> de, int64_t dim) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || !width_ok(ps[1], dim, 2, 0))
+    return ffi::Error::InvalidArgument("points must be [M, 2 dim]");
+  if (se.element_count() != shape[0] * shape[1])
+    return ffi::Error::InvalidArgument("s must be [R, K] like idx");
+  const int64_t R = shape[0], K = shape[1], M = ps[0];
+  const T* p = pts.typed_data();
+  const int32_t* ix = idx.typed_data();
+  const T* s = se.typed_data();
+  T* out = de->typed_data();
+  if (dim == 1) heating<T, 1>(p, ix, s, R, K, M, out);
+  if (dim == 2) heating<T, 2>(p, ix, s, R, K, M, out);
+  if (dim == 3) heating<T, 3>(p, ix, s, R, K, M, out);
+  return ffi::Error::Success();
+}
+
+}  // namespace
+
+#define JSPH_DENSITY_HANDLER(NAME, DT)                                                     \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, DensityImpl<DT>,                                     \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim")                                  \
+                                    .Attr<int64_t>("kernel")                               \
+                                    .Attr<double>("sigma"));
+
+#define JSPH_MOMENTUM_HANDLER(NAME, DT)                                                    \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, MomentumImpl<DT>,                                    \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim")                                  \
+                                    .Attr<int64_t>("kernel")                               \
+                                    .Attr<double>("sigma")                                 \
+                                    .Attr<bool>("viscous")                                 \
+                                    .Attr<bool>("own"));
+
+JSPH_DENSITY_HANDLER(JsphDensityF32, ffi::F32)
+JSPH_DENSITY_HANDLER(JsphDensityF64, ffi::F64)
+JSPH_MOMENTUM_HANDLER(JsphMomentumF32, ffi::F32)
+JSPH_MOMENTUM_HANDLER(JsphMomentumF64, ffi::F64)
+
+#define JSPH_HEATING_HANDLER(NAME, DT)                                                     \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, HeatingImpl<DT>,                                     \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim"));
+
+JSPH_HEATING_HANDLER(JsphHeatingF32, ffi::F32)
+JSPH_HEATING_HANDLER(JsphHeatingF64, ffi::F64)

@@ -1,0 +1,122 @@
+"""The compiled pair sums (``jsph.native``, ``Scene.native``) give the JAX equations'
+answers, their gradients, and refuse the scenes they do not cover."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jsph import bench, integrate, kernels, native
+from jsph.scene import Scene
+from jsph.scenes import shock_tube as st
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled():
+    assert native.available(), native.why_unavailable()
+
+
+@functools.lru_cache
+def _box_columns(dim: int, side: int):
+    """A box's neighbour columns (ghost images included) and a random flow on them."""
+    scene, p, params, search = bench._pulse_box(dim, side, "float64")
+    carry = integrate.initial_carry(scene, search, p, params, 10.0)
+    h = integrate.smoothing_length(scene, carry.particles)
+    _, xa, va, cols, _, m_cols = integrate._columns(scene, search, carry.particles,
+                                                    carry.nbrs, h)  # fmt: skip
+    idx = carry.nbrs.idx
+    keys = jax.random.split(jax.random.PRNGKey(0), 5)
+    m_pts = xa.shape[0]
+    rnd = [1 + 0.2 * jax.random.uniform(k, (m_pts,), xa.dtype) for k in keys[:3]]
+    va = va + 0.2 * jax.random.normal(keys[3], va.shape, va.dtype)
+    include = jax.random.uniform(keys[4], (m_pts,)) > 0.1  # some columns left out
+    return dict(x=xa, v=va, h=cols(h), m=m_cols, q=rnd[0], rho=rnd[1], c=rnd[2], idx=idx,
+                include=include, kernel=scene.kernel)  # fmt: skip
+
+
+@pytest.mark.parametrize("dim, side, kernel", [(2, 14, "quintic"), (3, 7, "cubic"),
+                                               (2, 14, "wendland")])  # fmt: skip
+@pytest.mark.parametrize("own", [False, True])
+def test_passes_match_the_jax_equations(dim, side, kernel, own):
+    a = _box_columns(dim, side)
+    kern = kernels.get(kernel)
+    x, v, h, m, idx, inc = a["x"], a["v"], a["h"], a["m"], a["idx"], a["include"]
+    rho = native.density(x, h, m, idx, kernel=kern, dim=dim, include=inc)
+    ref = native._density_ref(kernel, dim, x, h, m, inc.astype(h.dtype), idx)
+    np.testing.assert_allclose(rho, ref, rtol=1e-13)
+    args = (x, v, h, m, a["q"], a["rho"], a["c"], idx)
+    coef = dict(alpha=1.0, beta=2.0, eps=0.1)
+    got = native.momentum(*args, **coef, kernel=kern, dim=dim, own=own, include=inc)
+    want = native._momentum_ref(kernel, dim, True, own, *args[:-1], inc.astype(h.dtype), idx,
+                                jnp.asarray([1.0, 2.0, 0.1]))  # fmt: skip
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(w))))
+    assert float(jnp.max(got[1])) > 0  # some pairs approach: the viscosity is exercised
+    de = native.heating(x, v, got[2], idx, dim=dim)
+    np.testing.assert_allclose(de, native._heating_ref(dim, x, v, want[2], idx), rtol=1e-10,
+                               atol=1e-12 * float(jnp.max(jnp.abs(de))))  # fmt: skip
+
+
+@pytest.mark.parametrize("cfg", [st.DEFAULT, st.BOOK, st.DEFAULT.replace(energy_form="own")],
+                         ids=["default", "book", "own-energy"])  # fmt: skip
+def test_shock_tube_native_matches_jax(cfg):
+    a = st.run(cfg.replace(t_end=0.05))
+    b = st.run(cfg.replace(t_end=0.05, native=True))
+    assert a["steps"] == b["steps"] > 5
+    for k in ("x", "v", "rho", "e"):
+        np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=1e-10, atol=1e-12)
+
+
+def test_float32_native_matches_jax():
+    """(Also: a float32 run arrives at t_end; t + (t_end - t) once rounded back to t, 1e-9
+    short of it, and the run stepped forever.)"""
+    cfg = st.DEFAULT.replace(t_end=0.02, dtype="float32")
+    a, b = st.run(cfg), st.run(cfg.replace(native=True))
+    assert a["steps"] == b["steps"]
+    for k in ("rho", "e"):
+        np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=2e-5)
+
+
+def test_gradient_through_a_native_rollout_is_the_jax_one():
+    """jax.grad of the L1 loss through a rollout: the compiled forward passes take the
+    gradients of the JAX equations, so both paths give the same d loss / d (alpha, beta)."""
+    from jsph import calibrate as cal
+
+    cfg = st.BOOK.replace(t_end=0.05)
+    grads = []
+    for nat in (False, True):
+        r = cal.prepare(cfg.replace(native=nat))
+        grads.append(jax.jit(jax.grad(r.loss))(r.base))
+    for f in ("alpha", "beta"):
+        a, b = float(getattr(grads[0], f)), float(getattr(grads[1], f))
+        assert np.isfinite(a) and abs(a) > 0
+        assert b == pytest.approx(a, rel=1e-9)
+
+
+def test_box_step_native_matches_jax():
+    """The box with ghost walls and a pressure pulse (the throughput benchmark's scene)."""
+    scene, p, params, search = bench._pulse_box(2, 12, "float64")
+    a = integrate.run(scene, p, params, t_end=0.1, search=search)
+    b = integrate.run(dataclasses.replace(scene, native=True), p, params, t_end=0.1,
+                      search=search)  # fmt: skip
+    assert a.steps == b.steps > 3
+    for k in ("x", "v", "e", "rho"):
+        np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),
+                                   rtol=1e-10, atol=1e-13)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "changes, named",
+    [({"switch": True}, "switch"), ({"density": "continuity"}, "density='continuity'"),
+     ({"kernel": kernels.Gaussian()}, "kernel 'gaussian'"),
+     ({"h_mode": "gradh"}, "h_mode='gradh'")],
+)  # fmt: skip
+def test_native_refuses_what_it_does_not_cover(changes, named):
+    with pytest.raises(ValueError, match="native=True does not cover") as err:
+        Scene(native=True, **changes)
+    assert named in str(err.value)
