@@ -45,6 +45,9 @@ CONFIGS: dict[str, dict] = {
     "centred, continuity density": {"layout": "centred", "density": "continuity"},
     "centred, conductivity": {"layout": "centred", "conductivity": True},
     "cubic, eta 1.3": {"kernel": "cubic", "eta": 1.3},
+    # the same equations as "default" and "centred, CFL 0.5", their pair sums compiled
+    "default, native": {"native": True},
+    "centred, CFL 0.5, native": {"layout": "centred", "cfl": 0.5, "native": True},
 }
 QUICK_CONFIGS = ("book (cubic, h 1.5 dx, dt fixed)", "centred, CFL 0.5")
 

@@ -118,6 +118,13 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
         help="eq. (8) as written, or with the particle's own pressure only",
     )
     p.add_argument("--layout", choices=("book", "centred"), help="initial particle layout")
+    p.add_argument(
+        "--native",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="pair sums in jsph's compiled C++ passes (about 2x faster; built with g++ on "
+        "first use; not with the switch, grad-h, continuity density or conductivity)",
+    )
     p.add_argument("--window", type=_floats(2), metavar="A,B", help="L1 window (-0.4,0.4)")
     _add_run_options(p)
 
@@ -157,6 +164,7 @@ def shock_tube_config(args: argparse.Namespace, base=None):
         "energy_form",
         "layout",
         "window",
+        "native",
     ):
         val = getattr(args, name, None)
         if val is not None:
