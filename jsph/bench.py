@@ -253,8 +253,8 @@ def _pulse_box(dim: int, n_side: int, dtype: str, native: bool = False):
 
     # h changes by a few per cent: a search cut-off for 1.3 h0 (the box default, 2 h0, makes
     # the cells 1.5x wider and a rebuild 2.4x slower: 1.63 s against 0.67 s at 22^3)
-    scene, p, params, search = box.build(
-        dim=dim, n=n_side, boundary="ghost", dtype=dtype, h_growth=1.3
+    scene, p, params, search = box.build(  # native sums every ordered pair: no split list
+        dim=dim, n=n_side, boundary="ghost", dtype=dtype, h_growth=1.3, pair_once=not native
     )
     x = np.asarray(p.x)
     r2 = np.sum((x - 0.5) ** 2, axis=1)

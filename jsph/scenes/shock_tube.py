@@ -360,6 +360,9 @@ def l1_errors(cfg: ShockTube, fr: dict) -> dict[str, float]:
     return {k: float(v) for k, v in l1.items()}
 
 
+FRAMES = 50  # frames a run keeps (and writes): one every t_end / FRAMES, and the last
+
+
 def run(
     cfg: ShockTube = DEFAULT,
     *,
@@ -411,6 +414,9 @@ def run(
         on_frame=writer.append if writer is not None else None,
         resume=restart,
         warmup=warmup,
+        # a frame every t_end / 50 (and the last): one per chunk, as before, kept 6 000
+        # frames of 51 200 particles in memory at 51 200 and the process grew to 22.7 GB
+        frame_dt=cfg.t_end / FRAMES,
     )
     first, final = res.frames[0], res.frames[-1]
     mob = final["mobile"]
