@@ -189,12 +189,18 @@ def _line(row: dict) -> str:
     return "  ".join(bits)
 
 
-def pareto(points: list[tuple[float, float]]) -> list[int]:
-    """Indices of the points no other point beats on both cost and error (lower is better)."""
+def pareto(points: list[tuple[float, float]], rtol: float = 1e-3) -> list[int]:
+    """Indices of the points no other point beats on both cost and error (lower is better).
+
+    Errors within ``rtol`` of each other (the tables' three digits) count as equal: the same
+    equations summed in another order (``Scene.native``) part by round-off over a run, up
+    to 5e-5 relative in L1 at 51 200 particles, and the slower of two such points is not on
+    the front.
+    """
     order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
     front, best = [], math.inf
     for i in order:
-        if points[i][1] < best:
+        if points[i][1] < best * (1 - rtol):
             front.append(i)
             best = points[i][1]
     return front

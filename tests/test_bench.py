@@ -14,6 +14,8 @@ from jsph import bench
 def test_pareto_front_keeps_only_the_undominated():
     pts = [(1.0, 5.0), (2.0, 3.0), (2.5, 4.0), (3.0, 1.0), (0.5, 9.0), (4.0, 1.0)]
     assert sorted(bench.pareto(pts)) == [0, 1, 3, 4]
+    # an error equal to round-off, at more cost: not on the front
+    assert sorted(bench.pareto([(1.0, 0.002), (2.0, 0.002 * (1 + 1e-14))])) == [0]
 
 
 def test_write_accuracy_tables_and_figure(tmp_path):
