@@ -238,12 +238,22 @@ def accuracy_figure(out, rows: list[dict], peers=(), pareto=None, name="accuracy
     out = Path(out)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
     configs = list(dict.fromkeys(r["config"] for r in rows))
+    # one colour per configuration (the default cycle has 10; the native ones dashed)
+    colours = dict(
+        zip(
+            configs,
+            plt.get_cmap("tab20").colors[::2] + plt.get_cmap("tab20").colors[1::2],
+            strict=False,
+        )
+    )
     for ax, field in zip(axes, ("rho", "v"), strict=True):
         for cfg in configs:
             pts = sorted(
                 (r["wall_s"], r[f"l1_{field}"], r["n"]) for r in rows if r["config"] == cfg
             )
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, lw=1, label=cfg)
+            style = "o--" if cfg.endswith("native") else "o-"
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], style, ms=3, lw=1, label=cfg,
+                    color=colours[cfg])  # fmt: skip
         if pareto is not None:
             pts = [(r["wall_s"], r[f"l1_{field}"]) for r in rows]
             front = sorted(pts[i] for i in pareto(pts))
