@@ -236,8 +236,8 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
     if scene.native:
-        out = _native_forces(scene, p, params, h, nbrs.idx, xa, va, cols, m_cols, include)
-        return Forces(*out[:-2], cols, cols_v, m_cols, *out[-2:]), nbrs
+        return _native_forces(scene, p, params, h, nbrs.idx, xa, va, cols, cols_v, m_cols,
+                              include), nbrs  # fmt: skip
     if pair_once(scene, nbrs):
         return _pair_once_forces(scene, p, params, h, grid_list(nbrs), xa, va, cols, cols_v,
                                  m_cols), nbrs  # fmt: skip
@@ -525,12 +525,11 @@ class NativeTerms(NamedTuple):
     x: Array  # [M, d] the columns' positions the forces were evaluated at
 
 
-def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, m_cols,
-                   include):  # fmt: skip
+def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, cols_v,
+                   m_cols, include) -> Forces:  # fmt: skip
     """``forces`` with the density and momentum pair sums compiled (``jsph.native``): the
     same equations as ``_blocked_forces`` for the scenes ``Scene.native`` admits."""
     n = p.n
-    nr = idx.shape[0]
     hc = cols(h)
     kern, dim = scene.kernel, scene.dim
     rho_rows = native.density(xa, hc, m_cols, idx, kernel=kern, dim=dim, include=include)
@@ -541,15 +540,24 @@ def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, c
         beta=params.beta, eps=params.eps, kernel=kern, dim=dim, viscous=scene.viscosity,
         own=scene.energy_form == "own", include=include,
     )  # fmt: skip
-    listed = idx < xa.shape[0]
+    lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
+                                          acc, mu_max, params.alpha)  # fmt: skip
+    return Forces(lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None,
+                  NativeTerms(s_e, xa), cols, cols_v, m_cols, pc, rc)  # fmt: skip
+
+
+def _row_rates(scene: Scene, p: Particles, params: Params, idx, m_pts: int, include, h, c,
+               acc, mu_max, alpha):  # fmt: skip
+    """What the blocked and the compiled forces finish with alike: the list's mask (their
+    pair geometry is not kept), dv/dt with gravity, the stability limit and the next dt."""
+    nr = idx.shape[0]
+    listed = idx < m_pts
     mask = listed if include is None else listed & physics.gather(include, idx)
     lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
     dv = _accelerations(scene, p, acc)
-    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], params.alpha,
+    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha,
                       params.beta)  # fmt: skip
-    dt_rule = _dt_rule(scene, limit)
-    terms = NativeTerms(s_e, xa)
-    return (lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None, terms, pc, rc)
+    return lite, dv, limit, _dt_rule(scene, limit)
 
 
 def _native_heating(f: Forces, v: Array, dim: int) -> Array:
@@ -633,13 +641,8 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
     if scene.switch:
         alpha = p.av[:nr]
         dav = _switch_rate(p, extra["div"], rho, h, c, params)
-    listed = idx < m_pts
-    mask = listed if include is None else listed & physics.gather(include, idx)
-    lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
-    dv = _accelerations(scene, p, acc)
-    limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha,
-                      params.beta)  # fmt: skip
-    dt_rule = _dt_rule(scene, limit)
+    lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, m_pts, include, h, c, acc,
+                                          mu_max, alpha)  # fmt: skip
     return (lite, None, pres, rho, h, dv, dt_rule, limit, dav, None, None, None, terms, pc, rc)
 
 
