@@ -249,9 +249,7 @@ def write_accuracy(out, rows: list[dict]) -> dict:
 
 def _pulse_box(dim: int, n_side: int, dtype: str, native: bool = False):
     """A closed box (ghost walls) of gas at rest with a Gaussian pressure pulse (+50 %);
-    ``native``: the compiled pair sums (``jsph.native``)."""
-    import dataclasses
-
+    ``native``: the compiled pair sums and search (``jsph.native``)."""
     import jax.numpy as jnp
     import numpy as np
 
@@ -259,13 +257,13 @@ def _pulse_box(dim: int, n_side: int, dtype: str, native: bool = False):
 
     # h changes by a few per cent: a search cut-off for 1.3 h0 (the box default, 2 h0, makes
     # the cells 1.5x wider and a rebuild 2.4x slower: 1.63 s against 0.67 s at 22^3)
-    scene, p, params, search = box.build(  # native sums every ordered pair: no split list
-        dim=dim, n=n_side, boundary="ghost", dtype=dtype, h_growth=1.3, pair_once=not native
+    scene, p, params, search = box.build(
+        dim=dim, n=n_side, boundary="ghost", dtype=dtype, h_growth=1.3, native=native
     )
     x = np.asarray(p.x)
     r2 = np.sum((x - 0.5) ** 2, axis=1)
     p = p._replace(e=jnp.asarray((1 + 0.5 * np.exp(-r2 / 0.02)) / 0.4, p.x.dtype))
-    return dataclasses.replace(scene, native=native), p, params, search
+    return scene, p, params, search
 
 
 def _tube(n: int, dtype: str, native: bool = False):

@@ -19,6 +19,7 @@ Functions
 density : rho_a = m_a W(0, h_a) + sum_b m_b W_ab                          # eq. (6)
 momentum : dv_a = -sum_b m_b t_ab grad_a W_ab, Pi_ab in t_ab              # eqs. (5), (9)-(11)
 heating : de_a = 1/2 sum_b s_ab u_ab . x_ab with momentum's pair factors    # eq. (8)
+grid_build : the cell search of ``neighbours.GridNeighbours`` (integer output, no gradient)
 """
 
 from __future__ import annotations
@@ -40,7 +41,15 @@ from jax import Array
 
 from . import kernels, physics
 
-__all__ = ["KERNELS", "available", "why_unavailable", "density", "momentum", "heating"]
+__all__ = [
+    "KERNELS",
+    "available",
+    "why_unavailable",
+    "density",
+    "momentum",
+    "heating",
+    "grid_build",
+]
 
 SOURCE = Path(__file__).with_name("native_pairs.cc")
 KERNELS = {"cubic": 0, "quintic": 1, "wendland": 2}  # the ids of native_pairs.cc
@@ -88,7 +97,7 @@ def _load() -> bool:
         return _state["ok"]
     try:
         lib = ctypes.cdll.LoadLibrary(str(_build()))
-        for name in ("Density", "Momentum", "Heating"):
+        for name in ("Density", "Momentum", "Heating", "Grid"):
             for dt in ("F32", "F64"):
                 fn = getattr(lib, f"Jsph{name}{dt}")
                 jax.ffi.register_ffi_target(
@@ -327,3 +336,47 @@ def heating(x: Array, u: Array, s_e: Array, idx: Array, *, dim: int) -> Array:
     idx : [R, K] the neighbour list ``momentum`` was given.
     """
     return _heating(dim, x, u, s_e, idx)
+
+
+# ---- neighbour search ------------------------------------------------------------------
+
+
+def grid_build(x: Array, radius: Array, *, rows: int, capacity: int, lo, hi, shape, cell: float,
+               k: int, skin: float, reach: float) -> tuple[Array, Array, Array]:  # fmt: skip
+    """The sorted cell search of ``neighbours.GridNeighbours``, compiled (its ``native=True``).
+
+    Row a (of the first ``rows`` points) lists b != a with
+    |x_ab| < (radius_a + radius_b) / 2 + skin, from the cells within ``k`` of a's own, in the
+    order of the JAX build: left-packed into ``capacity`` slots, M (the number of points)
+    filling the rest.  A point beyond [lo - reach, hi + reach] on some axis joins no cell.
+    Pairs at the search radius itself may round in or out differently (the last bit of
+    |x_ab|^2); they lie a skin beyond the kernel's support.
+
+    Returns
+    -------
+    idx : [rows, capacity] int32.
+    max_count : the largest number of pairs a row found (past ``capacity``: overflow).
+    max_run : the most points one column run of cells held, over the rows' searches.
+    """
+    call = jax.ffi.ffi_call(
+        _target("grid", x.dtype),
+        (
+            jax.ShapeDtypeStruct((rows, capacity), jnp.int32),
+            jax.ShapeDtypeStruct((2,), jnp.int32),
+        ),
+        vmap_method="sequential",
+    )
+    # integer output: nothing to differentiate (zero tangents keep jax.jvp out of the call)
+    x, radius = jax.lax.stop_gradient(x), jax.lax.stop_gradient(radius)
+    idx, stats = call(
+        x,
+        radius.astype(x.dtype),
+        lo=np.asarray(lo, np.float64),
+        hi=np.asarray(hi, np.float64),
+        shape=np.asarray(shape, np.int64),
+        cell=np.float64(cell),
+        k=np.int64(k),
+        skin=np.float64(skin),
+        reach=np.float64(reach),
+    )
+    return idx, stats[0], stats[1]

@@ -1,6 +1,6 @@
 // jsph's compiled pair sums: the summation density (eq. 6), the momentum (eq. 5) with
 // Monaghan's artificial viscosity (eqs. 9-11) and the energy (eq. 8), each one loop over a
-// row's listed pairs.
+// row's listed pairs; and the cell search that builds those lists (grid_build).
 //
 // The same equations as jsph/physics.py (geometry, summation_density, pressure_term,
 // viscosity, momentum_rate), for a dense neighbour list idx[R, K] (M marks an empty slot)
@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <vector>
 
 #include "xla/ffi/api/ffi.h"
 
@@ -207,6 +208,100 @@ void heating(const T* pts, const int32_t* idx, const T* se, int64_t R, int64_t K
   }
 }
 
+// The sorted cell search of jsph/neighbours.py (GridNeighbours._build), compiled.  Points are
+// binned by a stable counting sort over cells (the last axis fastest; a point beyond the box
+// by more than `reach` joins no cell); row a reads the cells within k of its own, column by
+// column along the last axis, and keeps b != a when |x_ab|^2 < ((R_a + R_b) / 2 + skin)^2,
+// left-packed into K slots (M fills the rest).  The same rows, in the same order, as the JAX
+// build, but for pairs at the search radius itself, which either side may round in or out
+// (XLA's and this loop's sums of squares differ in the last bit; such a pair is beyond the
+// kernel's support by the skin, so it cannot interact before the list is rebuilt).
+// stats = (the largest count, the largest column run read).
+template <typename T, int D>
+void grid_build(const T* x, const T* rad, int64_t M, int64_t R, int64_t K, const double* lo,
+                const double* hi, const int64_t* shape, double cell, int64_t k, double skin,
+                double reach, int32_t* idx, int32_t* stats) {
+  int64_t ncell = 1;
+  for (int d = 0; d < D; ++d) ncell *= shape[d];
+  const T tcell = T(cell), tskin = T(skin);
+  auto coords = [&](const T* p, int64_t* c) {  // the point's cell, clipped into the grid
+    for (int d = 0; d < D; ++d) {
+      T f = std::floor((p[d] - T(lo[d])) / tcell);
+      f = std::min(std::max(f, T(0)), T(shape[d] - 1));
+      c[d] = int64_t(f);
+    }
+  };
+  std::vector<int64_t> cid(M);
+  std::vector<int64_t> first(ncell + 2, 0);  // cell c's points: sorted[first[c], first[c+1])
+  for (int64_t i = 0; i < M; ++i) {
+    int64_t c[D], lin = 0;
+    bool absent = false;
+    coords(x + i * D, c);
+    for (int d = 0; d < D; ++d) {
+      const T xd = x[i * D + d];
+      absent |= (xd < T(lo[d]) - T(reach)) | (xd > T(hi[d]) + T(reach));
+      lin = lin * shape[d] + c[d];
+    }
+    cid[i] = absent ? ncell : lin;
+    ++first[cid[i] + 1];
+  }
+  for (int64_t c = 0; c <= ncell; ++c) first[c + 1] += first[c];
+  std::vector<int32_t> sorted(M);
+  {
+    std::vector<int64_t> fill(first.begin(), first.end() - 1);
+    for (int64_t i = 0; i < M; ++i) sorted[fill[cid[i]]++] = int32_t(i);  // stable
+  }
+  const int64_t sz = shape[D - 1];
+  int32_t max_count = 0, max_run = 0;
+#pragma omp parallel for schedule(dynamic, 256) reduction(max : max_count, max_run)
+  for (int64_t a = 0; a < R; ++a) {
+    int64_t c[D];
+    coords(x + a * D, c);
+    const T* xa = x + a * D;
+    const T ra = rad[a];
+    int32_t* row = idx + a * K;
+    int64_t n = 0;
+    constexpr int L = D - 1;  // leading axes: each offset of theirs is one column
+    int64_t span = 1;
+    for (int d = 0; d < L; ++d) span *= 2 * k + 1;
+    const int64_t zl = std::max<int64_t>(c[L] - k, 0), zh = std::min<int64_t>(c[L] + k, sz - 1);
+    for (int64_t o = 0; o < span; ++o) {  // the first leading axis slowest (meshgrid "ij")
+      int64_t col = 0, rest = o;
+      bool ok = true;
+      int64_t lead[L > 0 ? L : 1];
+      for (int d = L - 1; d >= 0; --d) {
+        lead[d] = c[d] + rest % (2 * k + 1) - k;
+        rest /= 2 * k + 1;
+      }
+      for (int d = 0; d < L; ++d) {
+        ok &= (lead[d] >= 0) & (lead[d] < shape[d]);
+        col = col * shape[d] + lead[d];
+      }
+      if (!ok) continue;
+      const int64_t s = first[col * sz + zl], e = first[col * sz + zh + 1];
+      max_run = std::max(max_run, int32_t(e - s));
+      for (int64_t p = s; p < e; ++p) {
+        const int32_t b = sorted[p];
+        const T* xb = x + int64_t(b) * D;
+        T r2 = 0;
+        for (int d = 0; d < D; ++d) {
+          const T dx = xb[d] - xa[d];
+          r2 += dx * dx;
+        }
+        const T rch = T(0.5) * (rad[b] + ra) + tskin;
+        if ((r2 < rch * rch) & (b != a)) {
+          if (n < K) row[n] = b;
+          ++n;
+        }
+      }
+    }
+    for (int64_t j = n; j < K; ++j) row[j] = int32_t(M);
+    max_count = std::max(max_count, int32_t(n));
+  }
+  stats[0] = max_count;
+  stats[1] = max_run;
+}
+
 template <typename T, int KER, typename... A>
 bool density_dim(int64_t dim, A... args) {
   if (dim == 1) density<T, KER, 1>(args...);
@@ -298,6 +393,34 @@ ffi::Error HeatingImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buff
   return ffi::Error::Success();
 }
 
+template <ffi::DataType DT>
+ffi::Error GridImpl(ffi::Buffer<DT> x, ffi::Buffer<DT> rad, ffi::ResultBuffer<ffi::S32> idx,
+                    ffi::ResultBuffer<ffi::S32> stats, ffi::Span<const double> lo,
+                    ffi::Span<const double> hi, ffi::Span<const int64_t> shape, double cell,
+                    int64_t k, double skin, double reach) {
+  using T = ffi::NativeType<DT>;
+  auto xs = x.dimensions(), is = idx->dimensions();
+  if (xs.size() != 2 || xs[1] < 1 || xs[1] > 3)
+    return ffi::Error::InvalidArgument("points must be [M, dim], dim 1 to 3");
+  const int64_t dim = xs[1], M = xs[0];
+  if (lo.size() != size_t(dim) || hi.size() != size_t(dim) || shape.size() != size_t(dim))
+    return ffi::Error::InvalidArgument("lo, hi and shape need one entry per axis");
+  if (rad.element_count() != M) return ffi::Error::InvalidArgument("radii must be [M]");
+  if (is.size() != 2 || is[0] > M) return ffi::Error::InvalidArgument("idx must be [R <= M, K]");
+  const T* p = x.typed_data();
+  const T* r = rad.typed_data();
+  int32_t* out = idx->typed_data();
+  int32_t* st = stats->typed_data();
+#define JSPH_GRID(D)                                                                       \
+  grid_build<T, D>(p, r, M, is[0], is[1], lo.begin(), hi.begin(), shape.begin(), cell, k, \
+                   skin, reach, out, st)
+  if (dim == 1) JSPH_GRID(1);
+  if (dim == 2) JSPH_GRID(2);
+  if (dim == 3) JSPH_GRID(3);
+#undef JSPH_GRID
+  return ffi::Error::Success();
+}
+
 }  // namespace
 
 #define JSPH_DENSITY_HANDLER(NAME, DT)                                                     \
@@ -341,3 +464,21 @@ JSPH_MOMENTUM_HANDLER(JsphMomentumF64, ffi::F64)
 
 JSPH_HEATING_HANDLER(JsphHeatingF32, ffi::F32)
 JSPH_HEATING_HANDLER(JsphHeatingF64, ffi::F64)
+
+#define JSPH_GRID_HANDLER(NAME, DT)                                                        \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, GridImpl<DT>,                                        \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<ffi::S32>>()                          \
+                                    .Ret<ffi::Buffer<ffi::S32>>()                          \
+                                    .Attr<ffi::Span<const double>>("lo")                   \
+                                    .Attr<ffi::Span<const double>>("hi")                   \
+                                    .Attr<ffi::Span<const int64_t>>("shape")               \
+                                    .Attr<double>("cell")                                  \
+                                    .Attr<int64_t>("k")                                    \
+                                    .Attr<double>("skin")                                  \
+                                    .Attr<double>("reach"));
+
+JSPH_GRID_HANDLER(JsphGridF32, ffi::F32)
+JSPH_GRID_HANDLER(JsphGridF64, ffi::F64)

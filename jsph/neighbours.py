@@ -185,6 +185,10 @@ class GridNeighbours:
     split : also keep each pair once (``split_pairs``): the entries b > a of each row, the
         first W of them in a dense [R, W] array and the rest in a flat spill list.  For
         the pair-once sums of ``integrate`` (symmetric schemes); rebuilt with the list.
+    native : build with jsph's compiled search (``native.grid_build``): the same list (but
+        for pairs at the search radius itself, to rounding), with no candidate buffer
+        (``block`` and the run capacity unused).  At 97 336 points in 3D (188 000 with the
+        ghost images), one core: 0.22 s a build, against 3.6 s.
     """
 
     lo: tuple[float, ...]
@@ -196,6 +200,7 @@ class GridNeighbours:
     cells_per_reach: int = 2
     block: int = 2048
     split: bool = False
+    native: bool = False
 
     def __post_init__(self):
         if len(self.lo) not in (1, 2, 3) or len(self.hi) != len(self.lo):
@@ -259,6 +264,10 @@ class GridNeighbours:
     def _build(self, x, rad, rows: int, capacity: int, run_cap: int, rebuilds, width: int = 0,
                spill_cap: int = 0) -> GridList:  # fmt: skip
         m = x.shape[0]
+        if self.native:
+            idx, max_count, max_run = self._native_build(x, rad, rows, capacity)
+            return self._finish(x, rad, idx, max_count, max_count > capacity, max_run, rebuilds,
+                                run_cap, width, spill_cap)  # fmt: skip
         order, start, stop = self._runs(x)
         xs, rs = x[order], rad[order]  # sorted copies: each run is a contiguous slice
         nb_ = self.block
@@ -288,6 +297,20 @@ class GridNeighbours:
         max_count = jnp.max(counts)
         max_run = jnp.max(stop - start)
         over = (max_count > capacity) | (max_run > run_cap)
+        return self._finish(x, rad, idx, max_count, over, max_run, rebuilds, run_cap, width,
+                            spill_cap)  # fmt: skip
+
+    def _native_build(self, x, rad, rows: int, capacity: int):
+        from . import native
+
+        cell, shape = self._grid()
+        return native.grid_build(x, rad, rows=rows, capacity=capacity, lo=self.lo, hi=self.hi,
+                                 shape=shape, cell=cell, k=self.cells_per_reach, skin=self.skin,
+                                 reach=self.reach)  # fmt: skip
+
+    def _finish(self, x, rad, idx, max_count, over, max_run, rebuilds, run_cap, width,
+                spill_cap) -> GridList:  # fmt: skip
+        m = x.shape[0]
         half = spill = None
         if width:
             half, spill, n_spill = split_pairs(idx, m, width, spill_cap)
@@ -348,7 +371,17 @@ class GridNeighbours:
                 f"search's r_cutoff {self.r_cutoff:g}"
             )
         rad = self._radius(x, radius)
-        run_cap = int(np.ceil(int(_grid_max_run(self, x)) * self.capacity_multiplier)) + 1
+        if self.native:
+            from . import native
+
+            if not native.available():  # before anything is traced
+                raise RuntimeError(
+                    f"GridNeighbours(native=True): the compiled search is unavailable: "
+                    f"{native.why_unavailable()}"
+                )
+            run_cap = 1  # no candidate buffer
+        else:
+            run_cap = int(np.ceil(int(_grid_max_run(self, x)) * self.capacity_multiplier)) + 1
         probe = _grid_build(self, x, rad, rows, 1, run_cap)
         cap = int(np.ceil(int(probe.max_count) * self.capacity_multiplier)) + extra_capacity
         return self._with_split(_grid_build(self, x, rad, rows, max(cap, 1), run_cap))
@@ -405,6 +438,7 @@ class GridNeighbours:
         k = nbrs.idx.shape[1]
         cap = int(np.ceil(max(int(nbrs.max_count), k + 1) * self.capacity_multiplier))
         run = int(np.ceil(max(int(nbrs.max_run), nbrs.run_cap) * self.capacity_multiplier)) + 1
+        run = 1 if self.native else run
         lst = _grid_build(self, x, self._radius(x, radius), nbrs.idx.shape[0], cap, run)
         return self._with_split(lst, factor=2.0)  # a spill that overflowed once: room to grow
 

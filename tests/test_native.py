@@ -98,12 +98,16 @@ def test_gradient_through_a_native_rollout_is_the_jax_one():
         assert b == pytest.approx(a, rel=1e-9)
 
 
-def test_box_step_native_matches_jax():
-    """The box with ghost walls and a pressure pulse (the throughput benchmark's scene)."""
-    scene, p, params, search = bench._pulse_box(2, 12, "float64")
+@pytest.mark.parametrize("dim, side", [(2, 12), (3, 7)])
+@pytest.mark.parametrize("search_native", [False, True], ids=["jax-search", "native-search"])
+def test_box_step_native_matches_jax(dim, side, search_native):
+    """The box with ghost walls and a pressure pulse (the throughput benchmark's scene),
+    with the lists built by either search (the ghost images' rebuilds included)."""
+    scene, p, params, search = bench._pulse_box(dim, side, "float64")
     a = integrate.run(scene, p, params, t_end=0.1, search=search)
+    nat_search = dataclasses.replace(search, split=False, native=search_native)
     b = integrate.run(dataclasses.replace(scene, native=True), p, params, t_end=0.1,
-                      search=search)  # fmt: skip
+                      search=nat_search)  # fmt: skip
     assert a.steps == b.steps > 3
     for k in ("x", "v", "e", "rho"):
         np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),

@@ -1,7 +1,10 @@
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jsph import native
 from jsph import neighbours as nb
 
 
@@ -141,21 +144,46 @@ def _pairs_within(x, radius, skin=0.0):
     return set(zip(a.tolist(), b.tolist(), strict=True))
 
 
+NATIVE = pytest.param(True, id="native", marks=pytest.mark.skipif(
+    not native.available(), reason=f"no compiled search: {native.why_unavailable()}"))  # fmt: skip
+
+
 @pytest.mark.parametrize("dim", [1, 2, 3])
 @pytest.mark.parametrize("cells_per_reach", [1, 2])
-def test_grid_matches_brute_force_with_per_point_radii(dim, cells_per_reach):
+@pytest.mark.parametrize("compiled", [False, NATIVE])
+def test_grid_matches_brute_force_with_per_point_radii(dim, cells_per_reach, compiled):
     x = jump_nd(dim)
     rng = np.random.default_rng(3)
     radius = rng.uniform(0.05, 0.12, size=len(x))
-    search = _grid(dim, 0.12, skin=0.02, cells_per_reach=cells_per_reach, block=256)
+    search = _grid(dim, 0.12, skin=0.02, cells_per_reach=cells_per_reach, block=256,
+                   native=compiled)  # fmt: skip
     nbrs = search.allocate(jnp.asarray(x), jnp.asarray(radius))
     assert not bool(nbrs.did_buffer_overflow)
     assert nb.pairs_of(nbrs.idx) == _pairs_within(x, radius, 0.02)
 
 
-def test_grid_rebuilds_only_past_half_the_skin():
+@pytest.mark.skipif(not native.available(), reason="no compiled search")
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+def test_native_grid_lists_what_the_jax_build_lists_in_its_order(dim, dtype):
+    """Rows (fewer than the points), far-away image slots, per-point radii: the same
+    [R, K] array, slot by slot, and the same counts."""
+    rng = np.random.default_rng(dim)
+    x = np.concatenate([jump_nd(dim), np.full((20, dim), 1e6)])
+    radius = rng.uniform(0.03, 0.1, size=len(x))
+    search = _grid(dim, 0.1, skin=0.01)
+    xs, rs = jnp.asarray(x, dtype), jnp.asarray(radius, dtype)
+    want = search.allocate(xs, rs, rows=len(x) - 30)
+    got = dataclasses.replace(search, native=True).allocate(xs, rs, rows=len(x) - 30)
+    assert got.idx.shape == want.idx.shape
+    np.testing.assert_array_equal(got.idx, want.idx)
+    assert int(got.max_count) == int(want.max_count)
+
+
+@pytest.mark.parametrize("compiled", [False, NATIVE])
+def test_grid_rebuilds_only_past_half_the_skin(compiled):
     x = jnp.asarray(jump_nd(3))
-    search = _grid(3, 0.1, skin=0.04)
+    search = _grid(3, 0.1, skin=0.04, native=compiled)
     nbrs = search.allocate(x)
     step = np.random.default_rng(5).normal(size=x.shape)
     step *= 0.019 / np.linalg.norm(step, axis=1, keepdims=True)  # each moved 0.019 < skin / 2
@@ -170,11 +198,12 @@ def test_grid_rebuilds_only_past_half_the_skin():
     assert nb.brute_force(jiggled, 0.1) <= nb.pairs_of(kept.idx)
 
 
-def test_grid_rows_and_absent_points():
+@pytest.mark.parametrize("compiled", [False, NATIVE])
+def test_grid_rows_and_absent_points(compiled):
     x = jump_nd(2)
     far = np.full((50, 2), 1e6)  # empty image slots: far outside the box
     pts = jnp.asarray(np.concatenate([x, far]))
-    search = _grid(2, 0.1)
+    search = _grid(2, 0.1, native=compiled)
     nbrs = search.allocate(pts, rows=1000)
     assert nbrs.idx.shape[0] == 1000
     want = {(a, b) for a, b in nb.brute_force(x, 0.1) if a < 1000}
@@ -182,9 +211,10 @@ def test_grid_rows_and_absent_points():
     assert int(nbrs.max_run) < 200  # the far points did not pile into one cell
 
 
-def test_grid_overflow_detected_and_grown():
+@pytest.mark.parametrize("compiled", [False, NATIVE])
+def test_grid_overflow_detected_and_grown(compiled):
     x = jump_nd(2)
-    search = _grid(2, 0.1)
+    search = _grid(2, 0.1, native=compiled)
     nbrs = search.allocate(jnp.asarray(x))
     squeezed = jnp.asarray(x * np.r_[0.3, 1.0])  # compress along x
     over = search.update(squeezed, nbrs)
@@ -195,9 +225,10 @@ def test_grid_overflow_detected_and_grown():
     assert nb.pairs_of(grown.idx) == nb.brute_force(np.asarray(squeezed), 0.1)
 
 
-def test_grid_flags_a_radius_beyond_its_cutoff():
+@pytest.mark.parametrize("compiled", [False, NATIVE])
+def test_grid_flags_a_radius_beyond_its_cutoff(compiled):
     x = jnp.asarray(jump_nd(2))
-    search = _grid(2, 0.1)
+    search = _grid(2, 0.1, native=compiled)
     nbrs = search.allocate(x, 0.08)
     assert not bool(search.update(x, nbrs, jnp.full(len(x), 0.09)).did_buffer_overflow)
     assert bool(search.update(x, nbrs, jnp.full(len(x), 0.11)).did_buffer_overflow)

@@ -35,6 +35,7 @@ def build(
     skin: float = 0.5,
     h_growth: float = 2.0,
     pair_once: bool = True,
+    native: bool = False,
     dtype=jnp.float64,
 ):
     """Scene, Particles, Params and search of the gas box (``boundary`` as in the pipe).
@@ -43,6 +44,8 @@ def build(
     h (room for h to grow where walls leave the density deficient).  It sets the cell size,
     and with it the cost of a list rebuild (about its cube).  ``pair_once``: with ghost walls,
     evaluate each pair once (``integrate.pair_once``) instead of from both sides.
+    ``native``: the compiled pair sums and neighbour search (``jsph.native``; ghost walls
+    only), which sum every ordered pair (no pair-once list).
     """
     if dim not in (2, 3):
         raise ValueError(f"the box is 2D or 3D, got dim={dim}")
@@ -108,12 +111,13 @@ def build(
         cfl=0.3,
         walls=walls,
         block_rows=1024,  # 14 % less per step at 32^3 in 3D (integrate.blocked)
+        native=native,
     )
     pad = 2 * reach + 2 * supp
     # ghost walls only (no wall particles): each pair summed once (integrate.pair_once)
     search = nb.GridNeighbours(
         lo=(-pad,) * dim, hi=(1 + pad,) * dim, r_cutoff=r_cut, skin=skin_len,
-        split=pair_once and tr == {"ghost"},
+        split=pair_once and tr == {"ghost"} and not native, native=native,
     )  # fmt: skip
     params = Params(wall_d=jnp.asarray(wall_d, dtype), wall_r0=jnp.asarray(s, dtype))
     return scene, particles, params, search
