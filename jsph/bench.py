@@ -440,7 +440,7 @@ def _subprocess_point(dim: int, n: int, dtype: str, steps: int, timeout: float,
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def throughput(n_side: int = 46, dtype: str = "float32", steps: int = 30,
+def throughput(n_side: int = 46, dtype: str = "float32", steps: int = 60,
                path: str | None = None) -> dict:  # fmt: skip
     """The 3D step at n_side^3 particles (46^3 = 97 336), in a fresh process (``path``: see
     ``measure_step``)."""
@@ -576,7 +576,7 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
             f"{summary['first_result_warm_s']:.1f} s with the compilation cache warm"
         )
     if "throughput" in parts:
-        side, steps = (22, 20) if quick else (46, 30)
+        side, steps = (22, 20) if quick else (46, 60)  # 60: a few rebuilds (1 in 15 native)
         tp = throughput(n_side=side, steps=steps)
         summary["throughput_3d"] = tp
         log("3D step: " + _line({k: tp.get(k) for k in SCALING_COLUMNS if k in tp}))

@@ -32,7 +32,7 @@ def build(
     p: float = 1.0,
     eta: float = 1.2,
     wall_d: float = 1.0,
-    skin: float = 0.5,
+    skin: float | None = None,
     h_growth: float = 2.0,
     pair_once: bool = True,
     native: bool = False,
@@ -45,7 +45,11 @@ def build(
     and with it the cost of a list rebuild (about its cube).  ``pair_once``: with ghost walls,
     evaluate each pair once (``integrate.pair_once``) instead of from both sides.
     ``native``: the compiled pair sums and neighbour search (``jsph.native``; ghost walls
-    only), which sum every ordered pair (no pair-once list).
+    only), which sum every ordered pair (no pair-once list).  ``skin`` (in units of h):
+    0.5 by default, 0.3 with ``native``, whose rebuild is 15x cheaper.  Measured on the 3D
+    box of 97 336 particles, float32, one core, native: skin 0.5 h, 0.261 s/step (98.6 pairs
+    a row, a rebuild every 30 steps); 0.35 h, 0.194; 0.3 h, 0.192 (80.4 pairs, every 15
+    steps); 0.2 h, 0.197; 0.1 h, 0.214 (every 5 steps).
     """
     if dim not in (2, 3):
         raise ValueError(f"the box is 2D or 3D, got dim={dim}")
@@ -81,7 +85,7 @@ def build(
         mobile=kind == FLUID,
         kind=kind,
     )
-    skin_len = skin * h
+    skin_len = (0.3 if native else 0.5) * h if skin is None else skin * h
     surfaces = tuple(
         Plane(axis=a, position=pos, side=sd)
         for a in range(dim)
