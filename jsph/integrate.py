@@ -145,7 +145,16 @@ def interaction_radius(scene: Scene, h: Array) -> Array:
 
 
 def allocate(scene: Scene, search, p: Particles, extra: int = 0):
-    """Allocate the neighbour list for the state ``p`` (host call)."""
+    """Allocate the neighbour list for the state ``p`` (host call).
+
+    Also where a scene that asks for the compiled pair sums learns, before anything is
+    traced, that they cannot be built here.
+    """
+    if scene.native and not native.available():
+        raise RuntimeError(
+            f"Scene(native=True): jsph's compiled pair sums are unavailable here "
+            f"({native.why_unavailable()}); use native=False"
+        )
     h = smoothing_length(scene, p)
     if isinstance(search, nb.SortedNeighbours):
         return search.allocate(p.x, np.asarray(cutoff_radius(scene, h)), extra_capacity=extra)

@@ -124,3 +124,18 @@ def test_native_refuses_what_it_does_not_cover(changes, named):
     with pytest.raises(ValueError, match="native=True does not cover") as err:
         Scene(native=True, **changes)
     assert named in str(err.value)
+
+
+def test_a_missing_compiler_is_named_before_tracing(monkeypatch):
+    """Without the library (here: as if g++ were missing), a native scene and the compiled
+    search both refuse at allocation, on the host, with the compiler's reason."""
+    from jsph import neighbours as nb
+
+    monkeypatch.setitem(native._state, "ok", False)
+    monkeypatch.setitem(native._state, "why", "no C++ compiler 'g++' on PATH (set $CXX)")
+    scene, p, params, search = bench._pulse_box(2, 6, "float64")
+    with pytest.raises(RuntimeError, match="Scene\\(native=True\\).*no C\\+\\+ compiler"):
+        integrate.initial_carry(dataclasses.replace(scene, native=True), search, p, params, 0.1)
+    grid = nb.GridNeighbours(lo=(0.0, 0.0), hi=(1.0, 1.0), r_cutoff=0.1, native=True)
+    with pytest.raises(RuntimeError, match="compiled search is unavailable.*no C\\+\\+"):
+        grid.allocate(jnp.zeros((4, 2)))
