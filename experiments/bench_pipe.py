@@ -5,6 +5,10 @@ pipe (``--boundary``), compile one chunk, then time ``--chunks`` chunks of 10 st
 t = 0.  Prints a table and writes ``experiments/results/bench_pipe.{md,json}``.
 
     python experiments/bench_pipe.py --boundary ghost --chunks 2
+    python experiments/bench_pipe.py --boundary ghost --chunks 3 --native   # compiled search
+
+``--native``: ``PipeShockTube(native=True)`` (the compiled neighbour search; with ghost
+walls the compiled pair sums too); its results go to ``bench_pipe_<boundary>_native.*``.
 """
 
 from __future__ import annotations
@@ -20,14 +24,14 @@ from pathlib import Path
 OUT = Path(__file__).parent / "results"
 
 
-def one(boundary: str, dtype: str, chunks: int, scale: float) -> dict:
+def one(boundary: str, dtype: str, chunks: int, scale: float, native: bool = False) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", dtype == "float64")
     from jsph import integrate
     from jsph.scenes import pipe_shock_tube as pst
 
-    cfg = pst.PipeShockTube(boundary=boundary, dtype=dtype, scale=scale)
+    cfg = pst.PipeShockTube(boundary=boundary, dtype=dtype, scale=scale, native=native)
     t0 = time.perf_counter()
     scene, p, params, search = pst.build(cfg)
     carry = integrate.initial_carry(scene, search, p, params, cfg.t_end)
@@ -48,6 +52,8 @@ def one(boundary: str, dtype: str, chunks: int, scale: float) -> dict:
     return {
         "boundary": boundary,
         "dtype": dtype,
+        "native_search": search.native,
+        "native_sums": scene.native,
         "n_fluid": int((p.kind == 0).sum()),
         "n_mobile": n_mob,
         "n_wall": int((p.kind == 1).sum()),
@@ -70,26 +76,34 @@ def main() -> None:
     ap.add_argument("--boundary", default="ghost")
     ap.add_argument("--chunks", type=int, default=2)
     ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument("--native", action="store_true", help="compiled search (and sums)")
+    ap.add_argument("--dtype", action="append", help="float64 and/or float32 (default both)")
     ap.add_argument("--one", metavar="DTYPE", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(one(a.boundary, a.one, a.chunks, a.scale)))
+        print(json.dumps(one(a.boundary, a.one, a.chunks, a.scale, a.native)))
         return
     rows = []
-    for dtype in ("float64", "float32"):
+    for dtype in a.dtype or ("float64", "float32"):
         cmd = [sys.executable, __file__, "--boundary", a.boundary, "--chunks", str(a.chunks)]
-        cmd += ["--scale", str(a.scale), "--one", dtype]
+        cmd += ["--scale", str(a.scale), "--one", dtype] + (["--native"] if a.native else [])
         out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
         rows.append(json.loads(out.strip().splitlines()[-1]))
         print(rows[-1], flush=True)
     OUT.mkdir(exist_ok=True)
-    tag = f"bench_pipe_{a.boundary.replace('+', '_')}"
+    tag = f"bench_pipe_{a.boundary.replace('+', '_')}" + ("_native" if a.native else "")
     (OUT / f"{tag}.json").write_text(json.dumps(rows, indent=1))
     head = (
         "| dtype | fluid (moving) | wall | ghost slots | list K | compile (s) | s/step "
         "| particle-steps/s | rebuilds/steps | peak RSS (GB) |"
     )
-    lines = [f"# Pipe shock tube speed, boundary {a.boundary}, scale {a.scale}", "", head]
+    title = f"# Pipe shock tube speed, boundary {a.boundary}, scale {a.scale}"
+    title += (
+        ", compiled search" + (" and pair sums" if rows[0]["native_sums"] else "")
+        if a.native
+        else ""
+    )
+    lines = [title, "", head]
     lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         lines.append(

@@ -451,6 +451,7 @@ def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
         wall_d=args.wall_d,
         t_end=args.t_end,
         dtype="float32" if args.float32 else "float64",
+        native=args.native,
     )
     cfg.validate()
     bar = Progress(not args.quiet, f"pipe-shock-tube ({cfg.boundary})")
@@ -465,7 +466,10 @@ def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
         f"({res['n_mobile']} moving), {res['n_boundary']} wall particles, "
         f"{res['n_ghost_slots']} ghost slots; {res['steps']} steps to t = {res['t_end']:.4g}; "
         f"compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s "
-        f"({res['s_per_step']:.3f} s/step, {res['rebuilds']} list rebuilds)"
+        f"({res['s_per_step']:.3f} s/step, {res['rebuilds']} list rebuilds"
+        + (", compiled search" if res["native_search"] else "")
+        + (" and pair sums" if res["native_sums"] else "")
+        + ")"
     )
     print(
         f"leaked through the wall: {res['leaked']} particles"
@@ -812,6 +816,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, default=0.2)
     p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
+    p.add_argument(
+        "--native",
+        action="store_true",
+        help="jsph's compiled neighbour search (a rebuild about 15x faster), and "
+        "with ghost walls the compiled pair sums (built with g++ on first use)",
+    )
     _add_run_options(p)
     p.set_defaults(func=cmd_pipe_shock_tube)
     p = sub.add_parser("sedov", help="the Sedov-Taylor point blast (2D/3D) against R(t)")

@@ -139,3 +139,23 @@ def test_a_missing_compiler_is_named_before_tracing(monkeypatch):
     grid = nb.GridNeighbours(lo=(0.0, 0.0), hi=(1.0, 1.0), r_cutoff=0.1, native=True)
     with pytest.raises(RuntimeError, match="compiled search is unavailable.*no C\\+\\+"):
         grid.allocate(jnp.zeros((4, 2)))
+
+
+@pytest.mark.parametrize("boundary", ["ghost", "dynamic"])
+def test_pipe_native_matches_jax(boundary):
+    """The pipe shock tube (3 000 particles, rebuilds included): with ghost walls the
+    compiled search and sums, with wall particles the compiled search alone."""
+    from jsph.scenes import pipe_shock_tube as pst
+
+    cfg = pst.PipeShockTube(boundary=boundary, n_fluid=3000, length=0.15, window=(-0.1, 0.1))
+    runs = []
+    for nat in (False, True):
+        scene, p, params, search = pst.build(cfg.replace(native=nat))
+        assert search.native == nat and scene.native == (nat and boundary == "ghost")
+        runs.append(integrate.run(scene, p, params, t_end=0.03, search=search,
+                                  keep_frames=False))  # fmt: skip
+    a, b = runs
+    assert a.steps == b.steps and a.rebuilds == b.rebuilds > 0
+    for k in ("x", "v", "rho", "e"):
+        np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),
+                                   rtol=1e-10, atol=1e-13)  # fmt: skip

@@ -68,6 +68,10 @@ class PipeShockTube:
     kernel, eta, alpha, beta, eps, cfl : the scheme; h = eta (m / rho)^(1/3), adaptive.
     wall_d, wall_r0 : eq. (12) strength D and range r0 (r0 in units of the left spacing).
     skin : neighbour-list skin in units of the largest h.
+    native : jsph's compiled neighbour search (``GridNeighbours(native=True)``: the same
+        lists, a rebuild about 15x faster), and with ghost walls alone the compiled pair
+        sums too (``Scene.native``; wall particles' terms are not compiled, so with them
+        the sums stay XLA's; the result's ``native_sums`` says which).
     """
 
     boundary: str = "ghost"
@@ -90,6 +94,7 @@ class PipeShockTube:
     wall_r0: float = 1.0
     skin: float = 0.75
     dtype: str = "float64"
+    native: bool = False
 
     def replace(self, **changes) -> PipeShockTube:
         return dataclasses.replace(self, **changes)
@@ -288,12 +293,14 @@ def build(cfg: PipeShockTube):
         dt=None,
         cfl=cfg.cfl,
         walls=walls,
+        native=cfg.native and not tr & {"lj", "dynamic"},
     )
     pad = R + 2 * search_reach + 2 * supp
     zpad = L + max(cap_l, cap_r) + 2 * search_reach
     search = nb.GridNeighbours(
-        lo=(-pad, -pad, -zpad), hi=(pad, pad, zpad), r_cutoff=r_cut, skin=skin
-    )
+        lo=(-pad, -pad, -zpad), hi=(pad, pad, zpad), r_cutoff=r_cut, skin=skin,
+        native=cfg.native,
+    )  # fmt: skip
 
     def c(v):
         return jnp.asarray(v, dtype)
@@ -422,6 +429,8 @@ def run(
         "rebuilds": res.rebuilds,
         "reallocations": res.reallocations,
         "dtype": cfg.dtype,
+        "native_search": search.native,
+        "native_sums": scene.native,
         **errors(cfg, final),
         "config": dataclasses.asdict(cfg),
     }
