@@ -10,7 +10,8 @@ the value ``N`` (one past the last particle) marks an empty slot.  Self-pairs ar
   contiguous run of the sorted order; candidates are gathered run by run, tested against the
   search radius and compacted into K slots, in row blocks so memory stays bounded.  The list
   keeps the positions it was built at and rebuilds (inside the jitted step, ``lax.cond``)
-  only when some point has moved more than half the skin.
+  only when some point has moved more than half the skin.  ``native=True`` builds the same
+  list in jsph's compiled C++ (``native.grid_build``; 15x faster in 3D).
 * 2D/3D, ``CellNeighbours``: jax-md cell lists (imported lazily, ``import jax_md`` costs
   seconds), with a box checked to be at least 3 cutoffs on every side, because jax-md
   silently falls back to an all-pairs search otherwise.  Measured on the 3D pipe (140 000
