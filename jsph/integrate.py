@@ -245,8 +245,9 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
     if scene.native:
+        mirror = getattr(grid_list(nbrs), "mirror", None)  # each pair once, where kept
         return _native_forces(scene, p, params, h, nbrs.idx, xa, va, cols, cols_v, m_cols,
-                              include), nbrs  # fmt: skip
+                              include, mirror), nbrs  # fmt: skip
     if pair_once(scene, nbrs):
         return _pair_once_forces(scene, p, params, h, grid_list(nbrs), xa, va, cols, cols_v,
                                  m_cols), nbrs  # fmt: skip
@@ -535,19 +536,20 @@ class NativeTerms(NamedTuple):
 
 
 def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, cols_v,
-                   m_cols, include) -> Forces:  # fmt: skip
+                   m_cols, include, mirror=None) -> Forces:  # fmt: skip
     """``forces`` with the density and momentum pair sums compiled (``jsph.native``): the
     same equations as ``_blocked_forces`` for the scenes ``Scene.native`` admits."""
     n = p.n
     hc = cols(h)
     kern, dim = scene.kernel, scene.dim
-    rho_rows = native.density(xa, hc, m_cols, idx, kernel=kern, dim=dim, include=include)
+    rho_rows = native.density(xa, hc, m_cols, idx, kernel=kern, dim=dim, include=include,
+                              once=mirror is not None)  # fmt: skip
     rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)  # eq. (6)
     pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
     acc, mu_max, s_e = native.momentum(
         xa, va, hc, m_cols, pc / rc**2, rc, cols(c), idx, alpha=params.alpha,
         beta=params.beta, eps=params.eps, kernel=kern, dim=dim, viscous=scene.viscosity,
-        own=scene.energy_form == "own", include=include,
+        own=scene.energy_form == "own", include=include, mirror=mirror,
     )  # fmt: skip
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
                                           acc, mu_max, params.alpha)  # fmt: skip

@@ -103,6 +103,9 @@ def _load() -> bool:
                 jax.ffi.register_ffi_target(
                     f"jsph_{name.lower()}_{dt.lower()}", jax.ffi.pycapsule(fn), platform="cpu"
                 )
+        jax.ffi.register_ffi_target(
+            "jsph_mirror", jax.ffi.pycapsule(lib.JsphMirror), platform="cpu"
+        )
         _state.update(ok=True, lib=lib, why=None)
     except (OSError, RuntimeError, AttributeError) as err:
         _state.update(ok=False, why=str(err))
@@ -145,7 +148,7 @@ def _density_ref(kname: str, dim: int, x, h, m, inc, idx) -> Array:
     return physics.summation_density(pairs, m, h, kernels.get(kname), dim)
 
 
-def _density_call(kname: str, dim: int, x, h, m, inc, idx) -> Array:
+def _density_call(kname: str, dim: int, once: bool, x, h, m, inc, idx) -> Array:
     call = jax.ffi.ffi_call(
         _target("density", x.dtype),
         jax.ShapeDtypeStruct(idx.shape[:1], x.dtype),
@@ -154,19 +157,19 @@ def _density_call(kname: str, dim: int, x, h, m, inc, idx) -> Array:
     sigma = kernels.get(kname).sigma(dim)
     pts = jnp.concatenate([x, h[:, None], m[:, None], inc[:, None]], axis=1)
     return call(pts, idx.astype(jnp.int32), dim=np.int64(dim),
-                kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma))  # fmt: skip
+                kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma), once=once)  # fmt: skip
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
-def _density(kname, dim, x, h, m, inc, idx):
-    return _density_call(kname, dim, x, h, m, inc, idx)
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2))
+def _density(kname, dim, once, x, h, m, inc, idx):
+    return _density_call(kname, dim, once, x, h, m, inc, idx)
 
 
-def _density_fwd(kname, dim, x, h, m, inc, idx):
-    return _density_call(kname, dim, x, h, m, inc, idx), (x, h, m, inc, idx)
+def _density_fwd(kname, dim, once, x, h, m, inc, idx):
+    return _density_call(kname, dim, once, x, h, m, inc, idx), (x, h, m, inc, idx)
 
 
-def _density_bwd(kname, dim, res, g):
+def _density_bwd(kname, dim, once, res, g):
     x, h, m, inc, idx = res
     _, vjp = jax.vjp(lambda x_, h_, m_: _density_ref(kname, dim, x_, h_, m_, inc, idx), x, h, m)
     return (*vjp(g), None, None)
@@ -176,7 +179,7 @@ _density.defvjp(_density_fwd, _density_bwd)
 
 
 def density(x: Array, h: Array, m: Array, idx: Array, *, kernel: kernels.Kernel, dim: int,
-            include: Array | None = None) -> Array:  # fmt: skip
+            include: Array | None = None, once: bool = False) -> Array:  # fmt: skip
     """rho_a = m_a W(0, h_a) + sum_b m_b W(r_ab, h_ab) for the rows of ``idx``.  # eq. (6)
 
     Parameters
@@ -186,13 +189,16 @@ def density(x: Array, h: Array, m: Array, idx: Array, *, kernel: kernels.Kernel,
     idx : [R, K] neighbour list of the first R points; M marks an empty slot.
     kernel, dim : the kernel (cubic, quintic or Wendland C2) and the dimension.
     include : [M] bool, the points that take part in the sums (default all).
+    once : evaluate each pair once, from the row of its lower index (the other share goes
+        to a per-thread buffer).  Only for a list symmetric among its rows (b in row a iff
+        a in row b, for a, b < R), as the grid search's are; points >= R are images.
 
     Returns
     -------
     [R] the summation density, h_ab = (h_a + h_b) / 2, as ``physics.summation_density``.
     """
     inc = jnp.ones_like(h) if include is None else include.astype(h.dtype)
-    return _density(kernel.name, dim, x, h, m, inc, idx)
+    return _density(kernel.name, dim, bool(once), x, h, m, inc, idx)
 
 
 # ---- momentum --------------------------------------------------------------------------
@@ -214,7 +220,8 @@ def _momentum_ref(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coe
     return acc, mu_max, s_e
 
 
-def _momentum_call(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coef):
+def _momentum_call(kname, dim, viscous, own, once, x, v, h, m, q, rho, c, inc, idx, mirror,
+                   coef):  # fmt: skip
     r, k = idx.shape
     call = jax.ffi.ffi_call(
         _target("momentum", x.dtype),
@@ -227,22 +234,23 @@ def _momentum_call(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, co
     )
     sigma = kernels.get(kname).sigma(dim)
     pts = jnp.concatenate([x, v, jnp.stack([h, m, q, rho, c, inc], axis=1)], axis=1)
-    return call(pts, idx.astype(jnp.int32), coef, dim=np.int64(dim),
+    return call(pts, idx.astype(jnp.int32), mirror.astype(jnp.int32), coef, dim=np.int64(dim),
                 kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma), viscous=viscous,
-                own=own)  # fmt: skip
+                own=own, once=once)  # fmt: skip
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2, 3))
-def _momentum(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coef):
-    return _momentum_call(kname, dim, viscous, own, x, v, h, m, q, rho, c, inc, idx, coef)
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2, 3, 4))
+def _momentum(kname, dim, viscous, own, once, x, v, h, m, q, rho, c, inc, idx, mirror, coef):
+    return _momentum_call(kname, dim, viscous, own, once, x, v, h, m, q, rho, c, inc, idx,
+                          mirror, coef)  # fmt: skip
 
 
-def _momentum_fwd(kname, dim, viscous, own, *args):
-    return _momentum_call(kname, dim, viscous, own, *args), args
+def _momentum_fwd(kname, dim, viscous, own, once, *args):
+    return _momentum_call(kname, dim, viscous, own, once, *args), args
 
 
-def _momentum_bwd(kname, dim, viscous, own, res, g):
-    x, v, h, m, q, rho, c, inc, idx, coef = res
+def _momentum_bwd(kname, dim, viscous, own, once, res, g):
+    x, v, h, m, q, rho, c, inc, idx, _, coef = res
 
     def ref(x_, v_, h_, m_, q_, rho_, c_, coef_):
         return _momentum_ref(kname, dim, viscous, own, x_, v_, h_, m_, q_, rho_, c_, inc, idx,
@@ -250,7 +258,7 @@ def _momentum_bwd(kname, dim, viscous, own, res, g):
 
     _, vjp = jax.vjp(ref, x, v, h, m, q, rho, c, coef)
     gx, gv, gh, gm, gq, grho, gc, gcoef = vjp(g)
-    return gx, gv, gh, gm, gq, grho, gc, None, None, gcoef
+    return gx, gv, gh, gm, gq, grho, gc, None, None, None, gcoef
 
 
 _momentum.defvjp(_momentum_fwd, _momentum_bwd)
@@ -258,8 +266,8 @@ _momentum.defvjp(_momentum_fwd, _momentum_bwd)
 
 def momentum(x: Array, v: Array, h: Array, m: Array, q: Array, rho: Array, c: Array,
              idx: Array, *, alpha, beta, eps, kernel: kernels.Kernel, dim: int,
-             viscous: bool = True, own: bool = False,
-             include: Array | None = None) -> tuple[Array, Array, Array]:  # fmt: skip
+             viscous: bool = True, own: bool = False, include: Array | None = None,
+             mirror: Array | None = None) -> tuple[Array, Array, Array]:  # fmt: skip
     """The momentum equation's pair sum, with Monaghan's viscosity, for the rows of ``idx``.
 
         t_ab = q_a + q_b + Pi_ab,  q = P / rho^2                      # eq. (5) bracket
@@ -274,6 +282,9 @@ def momentum(x: Array, v: Array, h: Array, m: Array, q: Array, rho: Array, c: Ar
     idx : [R, K] neighbour list of the first R points; M marks an empty slot.
     alpha, beta, eps : the viscosity's coefficients (differentiable).
     viscous : include Pi_ab.  own : the energy bracket t^e_ab = 2 q_a + Pi_ab instead of t_ab.
+    mirror : [R, K] (``mirror``): evaluate each pair once, as ``density(once=True)``; for
+        b = idx[a, k] < R with b > a, ``mirror[a, k]`` is the slot of a in row b, where the
+        pair's s_e for b is written.
 
     Returns
     -------
@@ -284,8 +295,10 @@ def momentum(x: Array, v: Array, h: Array, m: Array, q: Array, rho: Array, c: Ar
     """
     inc = jnp.ones_like(h) if include is None else include.astype(h.dtype)
     coef = jnp.stack([jnp.asarray(a, x.dtype) for a in (alpha, beta, eps)])
-    return _momentum(kernel.name, dim, bool(viscous), bool(own), x, v, h, m, q, rho, c, inc,
-                     idx, coef)  # fmt: skip
+    once = mirror is not None
+    mirror = jnp.zeros(1, jnp.int32) if mirror is None else mirror
+    return _momentum(kernel.name, dim, bool(viscous), bool(own), once, x, v, h, m, q, rho, c,
+                     inc, idx, mirror, coef)  # fmt: skip
 
 
 # ---- heating ---------------------------------------------------------------------------
@@ -380,3 +393,16 @@ def grid_build(x: Array, radius: Array, *, rows: int, capacity: int, lo, hi, sha
         reach=np.float64(reach),
     )
     return idx, stats[0], stats[1]
+
+
+def mirror(idx: Array, points: int) -> tuple[Array, Array]:
+    """For each pair once: ``mirror[a, k]``, the slot of a in row b = idx[a, k] (b < R and
+    b > a; else -1), and how many such a were missing from b's row (0 when the list is
+    symmetric among its rows, as the grid search's are, short of an overflow)."""
+    call = jax.ffi.ffi_call(
+        "jsph_mirror" if _load() else _target("mirror", jnp.int32),
+        (jax.ShapeDtypeStruct(idx.shape, jnp.int32), jax.ShapeDtypeStruct((1,), jnp.int32)),
+        vmap_method="sequential",
+    )
+    out, missing = call(idx.astype(jnp.int32), points=np.int64(points))
+    return out, missing[0]

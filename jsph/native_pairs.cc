@@ -15,6 +15,8 @@
 #include <cstdint>
 #include <vector>
 
+#include <omp.h>
+
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
@@ -59,6 +61,38 @@ inline T ipow(T h) {  // h^D
   return h * h * h;
 }
 
+// |x_a - x_b| (|dx| in 1D: no square root)
+template <typename T, int D>
+inline T distance(const T* pa, const T* pb) {
+  if constexpr (D == 1) {
+    return std::fabs(pa[0] - pb[0]);
+  } else {
+    T r2 = 0;
+    for (int d = 0; d < D; ++d) {
+      const T dx = pa[d] - pb[d];
+      r2 += dx * dx;
+    }
+    return std::sqrt(r2);
+  }
+}
+
+// x_ab (into dx), v_ab . x_ab (into vx; the velocities follow the positions) and |x_ab|
+template <typename T, int D>
+inline T separation(const T* pa, const T* pb, T* dx, T& vx) {
+  T r2 = 0;
+  vx = 0;
+  for (int d = 0; d < D; ++d) {
+    dx[d] = pa[d] - pb[d];
+    r2 += dx[d] * dx[d];
+    vx += (pa[D + d] - pb[D + d]) * dx[d];
+  }
+  if constexpr (D == 1) {
+    return std::fabs(dx[0]);
+  } else {
+    return std::sqrt(r2);
+  }
+}
+
 // the row's slots up to its last listed one (lists are mostly left-packed: the empty tail of
 // a row is skipped, whatever the order of the slots before it)
 inline int64_t listed_prefix(const int32_t* row, int64_t K, int64_t M) {
@@ -90,16 +124,7 @@ void density(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, 
       const bool listed = b < M;
       const T* pb = pts + int64_t(listed ? b : 0) * W;
       const T on = (listed & (pb[D + 2] != T(0))) ? T(1) : T(0);
-      T r2 = 0, r;
-      for (int d = 0; d < D; ++d) {
-        T dx = pa[d] - pb[d];
-        r2 += dx * dx;
-      }
-      if constexpr (D == 1) {
-        r = std::fabs(pa[0] - pb[0]);
-      } else {
-        r = std::sqrt(r2);
-      }
+      const T r = distance<T, D>(pa, pb);
       const T hab = T(0.5) * (ha + pb[D]);
       T f, df;
       Kern<T, KER, D>::f_df(r / hab, f, df);
@@ -142,18 +167,8 @@ void momentum(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M,
       const bool listed = b < M;
       const T* pb = pts + int64_t(listed ? b : 0) * W;
       const bool on = listed & (pb[H + 5] != T(0));
-      T dx[D], r2 = 0, vx = 0;
-      for (int d = 0; d < D; ++d) {
-        dx[d] = pa[d] - pb[d];
-        r2 += dx[d] * dx[d];
-        vx += (pa[D + d] - pb[D + d]) * dx[d];
-      }
-      T r;
-      if constexpr (D == 1) {
-        r = std::fabs(dx[0]);
-      } else {
-        r = std::sqrt(r2);
-      }
+      T dx[D], vx;
+      T r = separation<T, D>(pa, pb, dx, vx);
       r = on ? r : T(1);
       const T hab = T(0.5) * (ha + pb[H]), qb = pb[H + 2];
       T f, df;
@@ -302,20 +317,228 @@ void grid_build(const T* x, const T* rad, int64_t M, int64_t R, int64_t K, const
   stats[1] = max_run;
 }
 
+// ---- each pair once -------------------------------------------------------------------
+// For a list that is symmetric among its R rows (b in row a iff a in row b, for a, b < R;
+// the grid search's lists are), each pair is evaluated once, from the row of its lower
+// index: row a keeps its entries b > a (every image b >= R among them).  What falls on the
+// other point goes into a per-thread buffer of R (+1 for the images' discarded share),
+// summed after the loop.  Same equations as density() and momentum(), the sums in another
+// order.
+
+// mirror[a, k] = the slot of a in row b = idx[a, k], for b < R and b > a; else -1.
+// Returns how many such pairs were missing from b's row (0 for a symmetric list).
+// O(R K): each row b's entries a < b are grouped by a (a counting sort), then row a finds
+// the slot of each such b through a map of its own row.
+inline int64_t mirror_slots(const int32_t* idx, int64_t R, int64_t K, int64_t M,
+                            int32_t* mirror) {
+  std::vector<int64_t> first(R + 1, 0);
+  for (int64_t b = 0; b < R; ++b) {
+    const int32_t* row = idx + b * K;
+    const int64_t n = listed_prefix(row, K, M);
+    for (int64_t j = 0; j < n; ++j)
+      if (row[j] < b) ++first[row[j] + 1];
+  }
+  for (int64_t a = 0; a < R; ++a) first[a + 1] += first[a];
+  std::vector<int32_t> from_b(first[R]), slot_j(first[R]);
+  {
+    std::vector<int64_t> fill(first.begin(), first.end() - 1);
+    for (int64_t b = 0; b < R; ++b) {
+      const int32_t* row = idx + b * K;
+      const int64_t n = listed_prefix(row, K, M);
+      for (int64_t j = 0; j < n; ++j) {
+        const int32_t a = row[j];
+        if (a < b) {
+          from_b[fill[a]] = int32_t(b);
+          slot_j[fill[a]++] = int32_t(j);
+        }
+      }
+    }
+  }
+  int64_t missing = 0;
+#pragma omp parallel reduction(+ : missing)
+  {
+    std::vector<int32_t> pos(M, -1);  // this row's slot of each point
+#pragma omp for schedule(dynamic, 256)
+    for (int64_t a = 0; a < R; ++a) {
+      const int32_t* row = idx + a * K;
+      int32_t* out = mirror + a * K;
+      const int64_t n = listed_prefix(row, K, M);
+      for (int64_t k = 0; k < K; ++k) out[k] = -1;
+      for (int64_t k = 0; k < n; ++k) pos[row[k]] = int32_t(k);
+      for (int64_t r = first[a]; r < first[a + 1]; ++r) {
+        const int32_t k = pos[from_b[r]];
+        if (k >= 0) out[k] = slot_j[r];
+      }
+      for (int64_t k = 0; k < n; ++k) {
+        const int32_t b = row[k];
+        missing += (b > a) & (b < R) & (out[k] < 0);
+        pos[b] = -1;
+      }
+    }
+  }
+  return missing;
+}
+
+// a row's entries b > a: their points and slots, packed (scalar; a row holds ~100)
+inline int64_t upper_entries(const int32_t* row, int64_t n, int64_t a, int32_t* hb,
+                             int32_t* hk) {
+  int64_t m = 0;
+  for (int64_t k = 0; k < n; ++k) {
+    if (row[k] > a) {
+      hb[m] = row[k];
+      hk[m++] = int32_t(k);
+    }
+  }
+  return m;
+}
+
+template <typename T, int KER, int D>
+void density_once(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T sigma,
+                  T* rho) {
+  constexpr int W = D + 3;
+  const int nt = omp_get_max_threads();
+  std::vector<T> buf(size_t(nt) * (R + 1), T(0));
+#pragma omp parallel
+  {
+    T* mine = buf.data() + size_t(omp_get_thread_num()) * (R + 1);
+    std::vector<int32_t> hb(K), hk(K);
+    T f0, df0;
+    Kern<T, KER, D>::f_df(T(0), f0, df0);
+#pragma omp for schedule(dynamic, 256)
+    for (int64_t a = 0; a < R; ++a) {
+      const T* pa = pts + a * W;
+      const T ha = pa[D], ma = pa[D + 1], ina = pa[D + 2] != T(0) ? T(1) : T(0);
+      T s = ma * (sigma / ipow<T, D>(ha) * f0);
+      const int32_t* row = idx + a * K;
+      const int64_t m = upper_entries(row, listed_prefix(row, K, M), a, hb.data(), hk.data());
+#pragma omp simd reduction(+ : s)
+      for (int64_t j = 0; j < m; ++j) {
+        const int32_t b = hb[j];
+        const T* pb = pts + int64_t(b) * W;
+        const T inb = pb[D + 2] != T(0) ? T(1) : T(0);
+        const T r = distance<T, D>(pa, pb);
+        const T hab = T(0.5) * (ha + pb[D]);
+        T f, df;
+        Kern<T, KER, D>::f_df(r / hab, f, df);
+        const T w = sigma / ipow<T, D>(hab) * f;
+        s += inb * pb[D + 1] * w;
+        mine[b < R ? b : R] += ina * ma * w;  // slot R: an image's share, discarded
+      }
+      mine[a] += s;
+    }
+#pragma omp for schedule(static)
+    for (int64_t a = 0; a < R; ++a) {
+      T t = 0;
+      for (int i = 0; i < nt; ++i) t += buf[size_t(i) * (R + 1) + a];
+      rho[a] = t;
+    }
+  }
+}
+
+template <typename T, int KER, int D>
+void momentum_once(const T* pts, const int32_t* idx, const int32_t* mirror, int64_t R,
+                   int64_t K, int64_t M, T sigma, T alpha, T beta, T eps, bool viscous,
+                   bool own, T* acc, T* mu_out, T* se) {
+  constexpr int W = 2 * D + 6, H = 2 * D, A = D + 1;  // per point in a buffer: acc, mu
+  const T e2 = eps * eps;
+  const int nt = omp_get_max_threads();
+  std::vector<T> buf(size_t(nt) * (R + 1) * A, T(0));
+#pragma omp parallel
+  {
+    T* mine = buf.data() + size_t(omp_get_thread_num()) * (R + 1) * A;
+    std::vector<int32_t> hb(K), hk(K);
+    T trash[1];
+#pragma omp for schedule(dynamic, 256)
+    for (int64_t a = 0; a < R; ++a) {
+      const T* pa = pts + a * W;
+      const T ha = pa[H], ma = pa[H + 1], qa = pa[H + 2], ra = pa[H + 3], ca = pa[H + 4];
+      const T ina = pa[H + 5] != T(0) ? T(1) : T(0);
+      const int32_t* row = idx + a * K;
+      const int32_t* mrow = mirror + a * K;
+      T* s_row = se + a * K;
+      const int64_t n = listed_prefix(row, K, M);
+      for (int64_t k = n; k < K; ++k) s_row[k] = T(0);  // the slots b < a: row b writes them
+      const int64_t m = upper_entries(row, n, a, hb.data(), hk.data());
+      T ax = 0, ay = 0, az = 0, mu = 0;
+#pragma omp simd reduction(+ : ax, ay, az) reduction(max : mu)
+      for (int64_t j = 0; j < m; ++j) {
+        const int32_t b = hb[j];
+        const int32_t k = hk[j];
+        const T* pb = pts + int64_t(b) * W;
+        const T inb = pb[H + 5] != T(0) ? T(1) : T(0);
+        T dx[D], vx;
+        T r = separation<T, D>(pa, pb, dx, vx);
+        const T hab = T(0.5) * (ha + pb[H]), qb = pb[H + 2];
+        T f, df;
+        Kern<T, KER, D>::f_df(r / hab, f, df);
+        const T sdw = sigma / (ipow<T, D>(hab) * hab) * df / r;  // (dW/dr) / r
+        T t = qa + qb, phi_in = T(0);
+        if (viscous) {
+          const T phi = hab * vx / (r * r + e2 * hab * hab);
+          const T cab = T(0.5) * (ca + pb[H + 4]);
+          const T rab = T(0.5) * (ra + pb[H + 3]);
+          const bool in = vx < T(0);
+          t += in ? (-alpha * cab * phi + beta * phi * phi) / rab : T(0);
+          phi_in = in ? -phi : T(0);
+        }
+        const T fa = inb * pb[H + 1] * sdw, fb = ina * ma * sdw;  // m_b, m_a (dW/dr) / r
+        ax -= fa * t * dx[0];
+        if constexpr (D > 1) ay -= fa * t * dx[1];
+        if constexpr (D > 2) az -= fa * t * dx[2];
+        mu = std::max(mu, inb * phi_in);
+        s_row[k] = fa * (own ? t - qb + qa : t);
+        const bool row_b = b < R;
+        T* to = mine + int64_t(row_b ? b : R) * A;  // slot R: an image's share, discarded
+        for (int d = 0; d < D; ++d) to[d] += fb * t * dx[d];
+        to[D] = std::max(to[D], ina * phi_in);
+        T* sb = row_b ? se + int64_t(b) * K + mrow[k] : trash;
+        *sb = fb * (own ? t - qa + qb : t);
+      }
+      T* own_a = mine + a * A;
+      own_a[0] += ax;
+      if constexpr (D > 1) own_a[1] += ay;
+      if constexpr (D > 2) own_a[2] += az;
+      own_a[D] = std::max(own_a[D], mu);
+    }
+#pragma omp for schedule(static)
+    for (int64_t a = 0; a < R; ++a) {
+      T v[D] = {}, u = 0;
+      for (int i = 0; i < nt; ++i) {
+        const T* p = buf.data() + (size_t(i) * (R + 1) + a) * A;
+        for (int d = 0; d < D; ++d) v[d] += p[d];
+        u = std::max(u, p[D]);
+      }
+      for (int d = 0; d < D; ++d) acc[a * D + d] = v[d];
+      mu_out[a] = u;
+    }
+  }
+}
+
 template <typename T, int KER, typename... A>
-bool density_dim(int64_t dim, A... args) {
-  if (dim == 1) density<T, KER, 1>(args...);
-  else if (dim == 2) density<T, KER, 2>(args...);
-  else if (dim == 3) density<T, KER, 3>(args...);
+bool density_dim(int64_t dim, bool once, A... args) {
+  if (dim == 1) once ? density_once<T, KER, 1>(args...) : density<T, KER, 1>(args...);
+  else if (dim == 2) once ? density_once<T, KER, 2>(args...) : density<T, KER, 2>(args...);
+  else if (dim == 3) once ? density_once<T, KER, 3>(args...) : density<T, KER, 3>(args...);
   else return false;
   return true;
 }
 
+template <typename T, int KER, int D>
+void momentum_either(bool once, const T* pts, const int32_t* idx, const int32_t* mirror,
+                     int64_t R, int64_t K, int64_t M, T sigma, T alpha, T beta, T eps,
+                     bool viscous, bool own, T* acc, T* mu, T* se) {
+  if (once)
+    momentum_once<T, KER, D>(pts, idx, mirror, R, K, M, sigma, alpha, beta, eps, viscous, own,
+                             acc, mu, se);
+  else
+    momentum<T, KER, D>(pts, idx, R, K, M, sigma, alpha, beta, eps, viscous, own, acc, mu, se);
+}
+
 template <typename T, int KER, typename... A>
 bool momentum_dim(int64_t dim, A... args) {
-  if (dim == 1) momentum<T, KER, 1>(args...);
-  else if (dim == 2) momentum<T, KER, 2>(args...);
-  else if (dim == 3) momentum<T, KER, 3>(args...);
+  if (dim == 1) momentum_either<T, KER, 1>(args...);
+  else if (dim == 2) momentum_either<T, KER, 2>(args...);
+  else if (dim == 3) momentum_either<T, KER, 3>(args...);
   else return false;
   return true;
 }
@@ -327,7 +550,8 @@ inline bool width_ok(int64_t w, int64_t dim, int64_t per_dim, int64_t extra) {
 
 template <ffi::DataType DT>
 ffi::Error DensityImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx,
-                       ffi::ResultBuffer<DT> rho, int64_t dim, int64_t kernel, double sigma) {
+                       ffi::ResultBuffer<DT> rho, int64_t dim, int64_t kernel, double sigma,
+                       bool once) {
   using T = ffi::NativeType<DT>;
   auto shape = idx.dimensions(), ps = pts.dimensions();
   if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
@@ -338,18 +562,20 @@ ffi::Error DensityImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx,
   const int32_t* ix = idx.typed_data();
   T* out = rho->typed_data();
   bool ok = false;
-  if (kernel == CUBIC) ok = density_dim<T, CUBIC>(dim, p, ix, R, K, M, T(sigma), out);
-  if (kernel == QUINTIC) ok = density_dim<T, QUINTIC>(dim, p, ix, R, K, M, T(sigma), out);
-  if (kernel == WENDLAND) ok = density_dim<T, WENDLAND>(dim, p, ix, R, K, M, T(sigma), out);
+  if (kernel == CUBIC) ok = density_dim<T, CUBIC>(dim, once, p, ix, R, K, M, T(sigma), out);
+  if (kernel == QUINTIC) ok = density_dim<T, QUINTIC>(dim, once, p, ix, R, K, M, T(sigma), out);
+  if (kernel == WENDLAND)
+    ok = density_dim<T, WENDLAND>(dim, once, p, ix, R, K, M, T(sigma), out);
   if (!ok) return ffi::Error::InvalidArgument("unsupported kernel or dimension");
   return ffi::Error::Success();
 }
 
 template <ffi::DataType DT>
-ffi::Error MomentumImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buffer<DT> coef,
+ffi::Error MomentumImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx,
+                        ffi::Buffer<ffi::S32> mirror, ffi::Buffer<DT> coef,
                         ffi::ResultBuffer<DT> acc, ffi::ResultBuffer<DT> mu,
                         ffi::ResultBuffer<DT> se, int64_t dim, int64_t kernel, double sigma,
-                        bool viscous, bool own) {
+                        bool viscous, bool own, bool once) {
   using T = ffi::NativeType<DT>;
   auto shape = idx.dimensions(), ps = pts.dimensions();
   if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
@@ -358,12 +584,15 @@ ffi::Error MomentumImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buf
   if (coef.element_count() != 3)
     return ffi::Error::InvalidArgument("coef must be (alpha, beta, eps)");
   const int64_t R = shape[0], K = shape[1], M = ps[0];
+  if (once && mirror.element_count() != R * K)
+    return ffi::Error::InvalidArgument("each pair once needs mirror [R, K] like idx");
   const T* cf = coef.typed_data();
   bool ok = false;
 #define JSPH_MOMENTUM(KER)                                                                 \
-  ok = momentum_dim<T, KER>(dim, pts.typed_data(), idx.typed_data(), R, K, M, T(sigma),    \
-                            cf[0], cf[1], cf[2], viscous, own, acc->typed_data(),          \
-                            mu->typed_data(), se->typed_data())
+  ok = momentum_dim<T, KER>(dim, once, pts.typed_data(), idx.typed_data(),                 \
+                            mirror.typed_data(), R, K, M, T(sigma), cf[0], cf[1], cf[2],   \
+                            viscous, own, acc->typed_data(), mu->typed_data(),             \
+                            se->typed_data())
   if (kernel == CUBIC) JSPH_MOMENTUM(CUBIC);
   if (kernel == QUINTIC) JSPH_MOMENTUM(QUINTIC);
   if (kernel == WENDLAND) JSPH_MOMENTUM(WENDLAND);
@@ -421,6 +650,16 @@ ffi::Error GridImpl(ffi::Buffer<DT> x, ffi::Buffer<DT> rad, ffi::ResultBuffer<ff
   return ffi::Error::Success();
 }
 
+ffi::Error MirrorImpl(ffi::Buffer<ffi::S32> idx, ffi::ResultBuffer<ffi::S32> mirror,
+                      ffi::ResultBuffer<ffi::S32> missing, int64_t points) {
+  auto shape = idx.dimensions();
+  if (shape.size() != 2 || shape[0] > points)
+    return ffi::Error::InvalidArgument("idx must be [R <= points, K]");
+  missing->typed_data()[0] = int32_t(
+      mirror_slots(idx.typed_data(), shape[0], shape[1], points, mirror->typed_data()));
+  return ffi::Error::Success();
+}
+
 }  // namespace
 
 #define JSPH_DENSITY_HANDLER(NAME, DT)                                                     \
@@ -431,12 +670,14 @@ ffi::Error GridImpl(ffi::Buffer<DT> x, ffi::Buffer<DT> rad, ffi::ResultBuffer<ff
                                     .Ret<ffi::Buffer<DT>>()                                \
                                     .Attr<int64_t>("dim")                                  \
                                     .Attr<int64_t>("kernel")                               \
-                                    .Attr<double>("sigma"));
+                                    .Attr<double>("sigma")                                 \
+                                    .Attr<bool>("once"));
 
 #define JSPH_MOMENTUM_HANDLER(NAME, DT)                                                    \
   XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, MomentumImpl<DT>,                                    \
                                 ffi::Ffi::Bind()                                           \
                                     .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
                                     .Arg<ffi::Buffer<ffi::S32>>()                          \
                                     .Arg<ffi::Buffer<DT>>()                                \
                                     .Ret<ffi::Buffer<DT>>()                                \
@@ -446,7 +687,8 @@ ffi::Error GridImpl(ffi::Buffer<DT> x, ffi::Buffer<DT> rad, ffi::ResultBuffer<ff
                                     .Attr<int64_t>("kernel")                               \
                                     .Attr<double>("sigma")                                 \
                                     .Attr<bool>("viscous")                                 \
-                                    .Attr<bool>("own"));
+                                    .Attr<bool>("own")                                     \
+                                    .Attr<bool>("once"));
 
 JSPH_DENSITY_HANDLER(JsphDensityF32, ffi::F32)
 JSPH_DENSITY_HANDLER(JsphDensityF64, ffi::F64)
@@ -482,3 +724,11 @@ JSPH_HEATING_HANDLER(JsphHeatingF64, ffi::F64)
 
 JSPH_GRID_HANDLER(JsphGridF32, ffi::F32)
 JSPH_GRID_HANDLER(JsphGridF64, ffi::F64)
+
+// mirror_slots, for each pair once (integers only: one handler)
+XLA_FFI_DEFINE_HANDLER_SYMBOL(JsphMirror, MirrorImpl,
+                              ffi::Ffi::Bind()
+                                  .Arg<ffi::Buffer<ffi::S32>>()
+                                  .Ret<ffi::Buffer<ffi::S32>>()
+                                  .Ret<ffi::Buffer<ffi::S32>>()
+                                  .Attr<int64_t>("points"));

@@ -161,6 +161,9 @@ class GridList:
     spill: Array | None = None  # [S, 2] (a, b) of the entries past W; empty: (R, M)
     width: int = field(metadata=dict(static=True), default=0)  # W
     spill_cap: int = field(metadata=dict(static=True), default=0)  # S
+    # GridNeighbours(native=True, mirror=True): for b = idx[a, k] < R with b > a, the slot
+    # of a in row b (else -1), for the compiled sums' each-pair-once passes
+    mirror: Array | None = None
 
 
 @dataclass(frozen=True)
@@ -186,6 +189,8 @@ class GridNeighbours:
     split : also keep each pair once (``split_pairs``): the entries b > a of each row, the
         first W of them in a dense [R, W] array and the rest in a flat spill list.  For
         the pair-once sums of ``integrate`` (symmetric schemes); rebuilt with the list.
+    mirror : (with ``native``) also keep ``GridList.mirror``, so that the compiled pair sums
+        evaluate each pair once (``native.density(once=True)``, ``native.momentum(mirror=)``).
     native : build with jsph's compiled search (``native.grid_build``): the same list (but
         for pairs at the search radius itself, to rounding), with no candidate buffer
         (``block`` and the run capacity unused).  At 97 336 points in 3D (188 000 with the
@@ -202,6 +207,7 @@ class GridNeighbours:
     block: int = 2048
     split: bool = False
     native: bool = False
+    mirror: bool = False
 
     def __post_init__(self):
         if len(self.lo) not in (1, 2, 3) or len(self.hi) != len(self.lo):
@@ -312,10 +318,15 @@ class GridNeighbours:
     def _finish(self, x, rad, idx, max_count, over, max_run, rebuilds, run_cap, width,
                 spill_cap) -> GridList:  # fmt: skip
         m = x.shape[0]
-        half = spill = None
+        half = spill = mirror = None
         if width:
             half, spill, n_spill = split_pairs(idx, m, width, spill_cap)
             over = over | (n_spill > spill_cap)
+        if self.native and self.mirror:
+            from . import native
+
+            mirror, missing = native.mirror(idx, m)
+            over = over | (missing > 0)  # an asymmetric list: only a truncated row makes one
         return GridList(
             idx=idx,
             ref=x,
@@ -329,6 +340,7 @@ class GridNeighbours:
             spill=spill,
             width=width,
             spill_cap=spill_cap,
+            mirror=mirror,
         )
 
     def _with_split(self, lst: GridList, factor: float | None = None) -> GridList:

@@ -42,16 +42,24 @@ def _box_columns(dim: int, side: int):
 @pytest.mark.parametrize("dim, side, kernel", [(2, 14, "quintic"), (3, 7, "cubic"),
                                                (2, 14, "wendland")])  # fmt: skip
 @pytest.mark.parametrize("own", [False, True])
-def test_passes_match_the_jax_equations(dim, side, kernel, own):
+@pytest.mark.parametrize("once", [False, True], ids=["both-sides", "each-pair-once"])
+def test_passes_match_the_jax_equations(dim, side, kernel, own, once):
+    """Each pair once (a mirror of the list's slots): the same sums, the other share of
+    each pair going to the other row, its s_e into the other row's slot."""
     a = _box_columns(dim, side)
     kern = kernels.get(kernel)
     x, v, h, m, idx, inc = a["x"], a["v"], a["h"], a["m"], a["idx"], a["include"]
-    rho = native.density(x, h, m, idx, kernel=kern, dim=dim, include=inc)
+    mirror = None
+    if once:
+        mirror, missing = native.mirror(idx, x.shape[0])
+        assert int(missing) == 0 and int(jnp.sum(mirror >= 0)) > idx.shape[0]
+    rho = native.density(x, h, m, idx, kernel=kern, dim=dim, include=inc, once=once)
     ref = native._density_ref(kernel, dim, x, h, m, inc.astype(h.dtype), idx)
     np.testing.assert_allclose(rho, ref, rtol=1e-13)
     args = (x, v, h, m, a["q"], a["rho"], a["c"], idx)
     coef = dict(alpha=1.0, beta=2.0, eps=0.1)
-    got = native.momentum(*args, **coef, kernel=kern, dim=dim, own=own, include=inc)
+    got = native.momentum(*args, **coef, kernel=kern, dim=dim, own=own, include=inc,
+                          mirror=mirror)  # fmt: skip
     want = native._momentum_ref(kernel, dim, True, own, *args[:-1], inc.astype(h.dtype), idx,
                                 jnp.asarray([1.0, 2.0, 0.1]))  # fmt: skip
     for g, w in zip(got, want, strict=True):
@@ -98,14 +106,16 @@ def test_gradient_through_a_native_rollout_is_the_jax_one():
         assert b == pytest.approx(a, rel=1e-9)
 
 
-@pytest.mark.parametrize("dim, side", [(2, 12), (3, 7)])
-@pytest.mark.parametrize("search_native", [False, True], ids=["jax-search", "native-search"])
-def test_box_step_native_matches_jax(dim, side, search_native):
+@pytest.mark.parametrize("dim, side", [(2, 12), (3, 6)])
+@pytest.mark.parametrize("search_native, once", [(False, False), (True, False), (True, True)],
+                         ids=["jax-search", "native-search", "native-each-pair-once"])  # fmt: skip
+def test_box_step_native_matches_jax(dim, side, search_native, once):
     """The box with ghost walls and a pressure pulse (the throughput benchmark's scene),
-    with the lists built by either search (the ghost images' rebuilds included)."""
+    with the lists built by either search (the ghost images' rebuilds included), and the
+    compiled sums over both sides of each pair or each pair once."""
     scene, p, params, search = bench._pulse_box(dim, side, "float64")
     a = integrate.run(scene, p, params, t_end=0.1, search=search)
-    nat_search = dataclasses.replace(search, split=False, native=search_native)
+    nat_search = dataclasses.replace(search, split=False, native=search_native, mirror=once)
     b = integrate.run(dataclasses.replace(scene, native=True), p, params, t_end=0.1,
                       search=nat_search)  # fmt: skip
     assert a.steps == b.steps > 3

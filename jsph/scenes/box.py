@@ -45,11 +45,12 @@ def build(
     and with it the cost of a list rebuild (about its cube).  ``pair_once``: with ghost walls,
     evaluate each pair once (``integrate.pair_once``) instead of from both sides.
     ``native``: the compiled pair sums and neighbour search (``jsph.native``; ghost walls
-    only), which sum every ordered pair (no pair-once list).  ``skin`` (in units of h):
-    0.5 by default, 0.3 with ``native``, whose rebuild is 15x cheaper.  Measured on the 3D
-    box of 97 336 particles, float32, one core, native: skin 0.5 h, 0.261 s/step (98.6 pairs
-    a row, a rebuild every 30 steps); 0.35 h, 0.194; 0.3 h, 0.192 (80.4 pairs, every 15
-    steps); 0.2 h, 0.197; 0.1 h, 0.214 (every 5 steps).
+    only); with ``pair_once`` these evaluate each pair once too (``GridNeighbours(mirror=)``).
+    ``skin`` (in units of h): 0.5 by default, 0.3 with ``native``, whose rebuild is 15x
+    cheaper.  Measured on the 3D box of 97 336 particles, float32, one core, native (both
+    sides of each pair): skin 0.5 h, 0.261 s/step (98.6 pairs a row, a rebuild every 30
+    steps); 0.35 h, 0.194; 0.3 h, 0.192 (80.4 pairs, every 15 steps); 0.2 h, 0.197; 0.1 h,
+    0.214 (every 5 steps).
     """
     if dim not in (2, 3):
         raise ValueError(f"the box is 2D or 3D, got dim={dim}")
@@ -122,6 +123,7 @@ def build(
     search = nb.GridNeighbours(
         lo=(-pad,) * dim, hi=(1 + pad,) * dim, r_cutoff=r_cut, skin=skin_len,
         split=pair_once and tr == {"ghost"} and not native, native=native,
+        mirror=native and pair_once,
     )  # fmt: skip
     params = Params(wall_d=jnp.asarray(wall_d, dtype), wall_r0=jnp.asarray(s, dtype))
     return scene, particles, params, search

@@ -295,11 +295,12 @@ def build(cfg: PipeShockTube):
         walls=walls,
         native=cfg.native and not tr & {"lj", "dynamic"},
     )
+    once = scene.native  # the compiled sums evaluate each pair once (GridNeighbours.mirror)
     pad = R + 2 * search_reach + 2 * supp
     zpad = L + max(cap_l, cap_r) + 2 * search_reach
     search = nb.GridNeighbours(
         lo=(-pad, -pad, -zpad), hi=(pad, pad, zpad), r_cutoff=r_cut, skin=skin,
-        native=cfg.native,
+        native=cfg.native, mirror=once,
     )  # fmt: skip
 
     def c(v):
