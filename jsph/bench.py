@@ -328,6 +328,9 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10,
     if not nat and integrate.pair_once(scene, carry.nbrs):
         path = "jax, pair once"
         evaluated = int(jnp.sum(lst.half < n_pts)) + int(jnp.sum(lst.spill[:, 1] < n_pts))
+    elif nat and getattr(lst, "mirror", None) is not None:  # the compiled sums, each pair once
+        path = "native, pair once"
+        evaluated = int(jnp.sum((idx < n_pts) & (idx > jnp.arange(idx.shape[0])[:, None])))
     rebuilds = int(getattr(lst, "rebuilds", done)) - r0 if dim > 1 else done
     # one rebuild, timed alone (2D/3D: the grid search; 1D: the sort, every step)
     rebuild_s = _time_rebuild(scene, search, carry)
@@ -580,7 +583,7 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
         tp = throughput(n_side=side, steps=steps)
         summary["throughput_3d"] = tp
         log("3D step: " + _line({k: tp.get(k) for k in SCALING_COLUMNS if k in tp}))
-        if tp.get("path") == "native":  # the same step on XLA's path, for comparison
+        if str(tp.get("path")).startswith("native"):  # the same step on XLA's path, for comparison
             tj = throughput(n_side=side, steps=steps, path="jax")
             summary["throughput_3d_jax"] = tj
             log("3D step, XLA: " + _line({k: tj.get(k) for k in SCALING_COLUMNS if k in tj}))

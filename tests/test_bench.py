@@ -47,6 +47,10 @@ def test_one_measured_point_is_consistent():
     assert r["pair_interactions_per_s"] == pytest.approx(r["pairs"] / r["s_per_step"])
     assert r["flops_per_pair"] > 20 and r["x_floor"] > 1
     assert r["rebuild_s"] > 0 and r["peak_rss_gb"] > 0
+    from jsph import native  # the compiled sums where they build; each pair once either way
+
+    assert r["path"] == ("native, pair once" if native.available() else "jax, pair once")
+    assert r["pairs"] / 2 <= r["pairs_evaluated"] < 0.7 * r["pairs"]
 
 
 def test_flop_count_is_per_pair_not_per_rebuild():
