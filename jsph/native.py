@@ -20,6 +20,7 @@ density : rho_a = m_a W(0, h_a) + sum_b m_b W_ab                          # eq. 
 momentum : dv_a = -sum_b m_b t_ab grad_a W_ab, Pi_ab in t_ab              # eqs. (5), (9)-(11)
 heating : de_a = 1/2 sum_b s_ab u_ab . x_ab with momentum's pair factors    # eq. (8)
 grid_build : the cell search of ``neighbours.GridNeighbours`` (integer output, no gradient)
+mirror : for each entry of a symmetric list, its slot in the other row (each pair once)
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ __all__ = [
     "momentum",
     "heating",
     "grid_build",
+    "mirror",
 ]
 
 SOURCE = Path(__file__).with_name("native_pairs.cc")
@@ -123,9 +125,12 @@ def why_unavailable() -> str | None:
     return _state.get("why")
 
 
-def _target(name: str, dtype) -> str:
+def _target(name: str, dtype=None) -> str:
+    """The registered FFI target (``dtype``'s variant; None: a target for integers only)."""
     if not _load():
         raise RuntimeError(f"jsph's compiled pair sums are unavailable: {_state['why']}")
+    if dtype is None:
+        return f"jsph_{name}"
     return f"jsph_{name}_{'f64' if jnp.dtype(dtype) == jnp.float64 else 'f32'}"
 
 
@@ -400,7 +405,7 @@ def mirror(idx: Array, points: int) -> tuple[Array, Array]:
     b > a; else -1), and how many such a were missing from b's row (0 when the list is
     symmetric among its rows, as the grid search's are, short of an overflow)."""
     call = jax.ffi.ffi_call(
-        "jsph_mirror" if _load() else _target("mirror", jnp.int32),
+        _target("mirror"),
         (jax.ShapeDtypeStruct(idx.shape, jnp.int32), jax.ShapeDtypeStruct((1,), jnp.int32)),
         vmap_method="sequential",
     )
