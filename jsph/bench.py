@@ -34,9 +34,22 @@ from pathlib import Path
 
 __all__ = ["CONFIGS", "PEAK_FLOPS", "accuracy", "throughput", "scaling", "first_result", "run"]
 
-# name -> changes to the Liu & Liu shock tube (``shock_tube.DEFAULT`` unless "book")
+# name -> changes to the Liu & Liu shock tube: to ``shock_tube.DEFAULT``, or with "book" to
+# ``shock_tube.BOOK``, whose constant h and fixed dt (given at resolution 1) shrink with dx
 CONFIGS: dict[str, dict] = {
     "book (cubic, h 1.5 dx, dt fixed)": {"book": True},
+    "book, fixed ends": {"book": True, "ends": "fixed"},
+    "book, fixed ends, native": {"book": True, "ends": "fixed", "native": True},
+    # h = the right side's spacing (4 dx on the left), dt at 0.87 of the stability limit
+    # as the book's 0.005 is
+    "quintic, h 0.0075, dt 0.0025, fixed ends, native": {
+        "book": True,
+        "ends": "fixed",
+        "kernel": "quintic",
+        "h": 0.0075,
+        "dt": 0.0025,
+        "native": True,
+    },  # fmt: skip
     "default (quintic, adaptive h, CFL 0.3)": {},
     "default, centred layout": {"layout": "centred"},
     "centred, CFL 0.5": {"layout": "centred", "cfl": 0.5},
@@ -72,9 +85,9 @@ def _shock_tube_config(changes: dict, res: int):
     from .scenes import shock_tube as st
 
     changes = dict(changes)
-    if changes.pop("book", False):  # the book's h and dt, scaled with the spacing
-        base = st.BOOK
-        return base.replace(resolution=res, h=base.h / res, dt=base.dt / res, **changes)
+    if changes.pop("book", False):  # constant h and fixed dt, scaled with the spacing
+        base = st.BOOK.replace(**changes)
+        return base.replace(resolution=res, h=base.h / res, dt=base.dt / res)
     return st.DEFAULT.replace(resolution=res, **changes)
 
 

@@ -109,3 +109,21 @@ def test_bench_cli_refuses_an_unknown_configuration_before_running():
     assert "unknown configuration(s) ['centred, CFL 0.9']" in r.stderr
     r = run_cli("bench", "--parts=accuracy", "--max-n", "100")
     assert r.returncode == 2 and "--max-n must be at least 400" in r.stderr
+
+
+def test_constant_h_configs_scale_h_and_dt_with_the_spacing():
+    """ "book" configurations keep the given h and dt at resolution 1 and shrink both with
+    dx; the book's own row is the book's scheme; every configuration validates."""
+    from jsph.scenes import shock_tube as st
+
+    assert bench._shock_tube_config(bench.CONFIGS["book (cubic, h 1.5 dx, dt fixed)"], 1) == st.BOOK
+    q = bench._shock_tube_config(
+        bench.CONFIGS["quintic, h 0.0075, dt 0.0025, fixed ends, native"], 4
+    )
+    assert (q.kernel, q.ends, q.native, q.resolution) == ("quintic", "fixed", True, 4)
+    assert q.h == pytest.approx(0.0075 / 4) and q.dt == pytest.approx(0.0025 / 4)
+    f = bench._shock_tube_config(bench.CONFIGS["book, fixed ends"], 2)
+    assert f == st.BOOK.replace(ends="fixed", resolution=2, h=st.BOOK.h / 2, dt=st.BOOK.dt / 2)
+    for changes in bench.CONFIGS.values():
+        for res in (1, 128):
+            bench._shock_tube_config(changes, res).validate()
