@@ -236,8 +236,9 @@ def accuracy_figure(out, rows: list[dict], peers=(), pareto=None, name="accuracy
     """L1(rho) and L1(v) against steady wall time, one line per configuration; the Pareto
     front of jsph's points (lower-left is better) drawn as a step line, peers as markers."""
     out = Path(out)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
     configs = list(dict.fromkeys(r["config"] for r in rows))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2 + 0.12 * len(configs)),
+                             constrained_layout=True)  # fmt: skip
     # one colour per configuration (the default cycle has 10; the native ones dashed)
     colours = dict(
         zip(
@@ -270,7 +271,9 @@ def accuracy_figure(out, rows: list[dict], peers=(), pareto=None, name="accuracy
                ylabel=f"L1 {field} on [-0.4, 0.4], t = 0.2",
                title=f"Liu & Liu shock tube: L1 {field} against cost")  # fmt: skip
         ax.grid(True, which="both", alpha=0.2)
-    axes[0].legend(fontsize=7, loc="lower left")
+    # below the panels, where it hides no point
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=7.5)
     path = out / f"{name}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
