@@ -22,6 +22,14 @@ def test_book_and_default_files_are_the_builtin_configs():
     assert scenefile.load(SCENES / "liu_liu_default.toml")[0] == st.DEFAULT
 
 
+def test_constant_h_file_is_the_sweeps_configuration():
+    from jsph import bench
+
+    name = "quintic, h 0.0075, dt 0.0025, fixed ends, native"
+    cfg = scenefile.load(SCENES / "liu_liu_constant_h.toml")[0]
+    assert cfg == bench._shock_tube_config(bench.CONFIGS[name], 1)
+
+
 @pytest.mark.parametrize(
     "text, message",
     [
