@@ -236,6 +236,7 @@ def accuracy_figure(out, rows: list[dict], peers=(), pareto=None, name="accuracy
     """L1(rho) and L1(v) against steady wall time, one line per configuration; the Pareto
     front of jsph's points (lower-left is better) drawn as a step line, peers as markers."""
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     configs = list(dict.fromkeys(r["config"] for r in rows))
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.2 + 0.12 * len(configs)),
                              constrained_layout=True)  # fmt: skip

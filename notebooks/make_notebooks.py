@@ -72,6 +72,50 @@ for a, b, m in zip(l1, l1[1:], n[1:]):
     print(f"N={m}: L1(rho)={b:.5f}, observed order {np.log2(a / b):.2f}")
 plt.loglog(n, l1, "o-"); plt.xlabel("particles"); plt.ylabel("L1(ρ)");""",
     ),
+    (
+        "md",
+        "## Constant h and a fixed step: cheaper at equal error\n\nThe book keeps one h "
+        "for the whole tube and a fixed step. With fixed end particles and the quintic "
+        "spline, that family converges at first order and costs far fewer steps than the "
+        "adaptive h, because its h (and so its step) is large where the particles are dense. "
+        "h and dt shrink with the spacing.",
+    ),
+    (
+        "code",
+        """from jsph import native
+nat = native.available()  # the compiled pair sums where g++ builds them
+def constant_h(k):
+    return st.BOOK.replace(ends="fixed", kernel="quintic", h=0.0075 / k, dt=0.0025 / k,
+                           resolution=k, native=nat)
+fig, ax = plt.subplots(figsize=(6, 4))
+for name, make in [("adaptive h (default)", lambda k: st.DEFAULT.replace(resolution=k, native=nat)),
+                   ("constant h, fixed dt", constant_h)]:
+    runs = [st.run(make(k), warmup=True) for k in ks]
+    for k, r in zip(ks, runs):
+        print(f"{name:22s} N={400 * k:5d} L1(rho)={r['l1']['rho']:.5f} "
+              f"steps={r['steps']:5d} wall={r['wall_s']:.3f}s")
+    ax.loglog([r["wall_s"] for r in runs], [r["l1"]["rho"] for r in runs], "o-", label=name)
+ax.set(xlabel="steady wall time (s)", ylabel="L1(ρ)", title="error against cost")
+ax.legend(fontsize=8);""",
+    ),
+    (
+        "md",
+        "## The benchmark's front\n\n`jsph bench` sweeps every configuration to 51 200 "
+        "particles; the checkout ships its table. Its figure, with the peers' points:",
+    ),
+    (
+        "code",
+        """from pathlib import Path
+import jsph
+from jsph import bench
+results = Path(jsph.__file__).resolve().parents[1] / "experiments" / "results" / "bench"
+if (results / "accuracy.csv").exists():
+    rows = [r for r in bench.read_accuracy(results) if r.get("wall_s")]
+    from IPython.display import Image
+    display(Image(filename=str(plot.accuracy_figure("nb_out", rows, bench.PEERS, bench.pareto))))
+else:
+    print("no accuracy.csv here (not a checkout): run `jsph bench --parts accuracy`")""",
+    ),
 ]
 
 CALIBRATE = [
