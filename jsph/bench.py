@@ -34,22 +34,24 @@ from pathlib import Path
 
 __all__ = ["CONFIGS", "PEAK_FLOPS", "accuracy", "throughput", "scaling", "first_result", "run"]
 
+# constant h = the right side's spacing (4 dx on the left), a fixed dt at 0.87 of the
+# initial stability limit as the book's 0.005 is; both shrink with dx
+_QUINTIC_CONSTANT_H = {
+    "book": True,
+    "ends": "fixed",
+    "kernel": "quintic",
+    "h": 0.0075,
+    "dt": 0.0025,
+    "native": True,
+}
+
 # name -> changes to the Liu & Liu shock tube: to ``shock_tube.DEFAULT``, or with "book" to
 # ``shock_tube.BOOK``, whose constant h and fixed dt (given at resolution 1) shrink with dx
 CONFIGS: dict[str, dict] = {
     "book (cubic, h 1.5 dx, dt fixed)": {"book": True},
     "book, fixed ends": {"book": True, "ends": "fixed"},
     "book, fixed ends, native": {"book": True, "ends": "fixed", "native": True},
-    # h = the right side's spacing (4 dx on the left), dt at 0.87 of the stability limit
-    # as the book's 0.005 is
-    "quintic, h 0.0075, dt 0.0025, fixed ends, native": {
-        "book": True,
-        "ends": "fixed",
-        "kernel": "quintic",
-        "h": 0.0075,
-        "dt": 0.0025,
-        "native": True,
-    },  # fmt: skip
+    "quintic, h 0.0075, dt 0.0025, fixed ends, native": _QUINTIC_CONSTANT_H,
     "default (quintic, adaptive h, CFL 0.3)": {},
     "default, centred layout": {"layout": "centred"},
     "centred, CFL 0.5": {"layout": "centred", "cfl": 0.5},
@@ -61,6 +63,12 @@ CONFIGS: dict[str, dict] = {
     # the same equations as "default" and "centred, CFL 0.5", their pair sums compiled
     "default, native": {"native": True},
     "centred, CFL 0.5, native": {"layout": "centred", "cfl": 0.5, "native": True},
+    # float32's accuracy cost: two of the above in single precision
+    "default, native, float32": {"native": True, "dtype": "float32"},
+    "quintic, h 0.0075, dt 0.0025, fixed ends, native, float32": {
+        **_QUINTIC_CONSTANT_H,
+        "dtype": "float32",
+    },
 }
 QUICK_CONFIGS = ("book (cubic, h 1.5 dx, dt fixed)", "centred, CFL 0.5")
 

@@ -253,7 +253,7 @@ def accuracy_figure(out, rows: list[dict], peers=(), pareto=None, name="accuracy
             pts = sorted(
                 (r["wall_s"], r[f"l1_{field}"], r["n"]) for r in rows if r["config"] == cfg
             )
-            style = "o--" if cfg.endswith("native") else "o-"
+            style = "o:" if "float32" in cfg else "o--" if "native" in cfg else "o-"
             ax.plot([p[0] for p in pts], [p[1] for p in pts], style, ms=3, lw=1, label=cfg,
                     color=colours[cfg])  # fmt: skip
         if pareto is not None:

@@ -124,6 +124,11 @@ def test_constant_h_configs_scale_h_and_dt_with_the_spacing():
     assert q.h == pytest.approx(0.0075 / 4) and q.dt == pytest.approx(0.0025 / 4)
     f = bench._shock_tube_config(bench.CONFIGS["book, fixed ends"], 2)
     assert f == st.BOOK.replace(ends="fixed", resolution=2, h=st.BOOK.h / 2, dt=st.BOOK.dt / 2)
+    for name in (
+        "default, native, float32",
+        "quintic, h 0.0075, dt 0.0025, fixed ends, native, float32",
+    ):
+        assert bench._shock_tube_config(bench.CONFIGS[name], 2).dtype == "float32"
     for changes in bench.CONFIGS.values():
         for res in (1, 128):
             bench._shock_tube_config(changes, res).validate()
