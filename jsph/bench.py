@@ -71,6 +71,7 @@ CONFIGS: dict[str, dict] = {
     },
 }
 QUICK_CONFIGS = ("book (cubic, h 1.5 dx, dt fixed)", "centred, CFL 0.5")
+QUICK_NATIVE = ("quintic, h 0.0075, dt 0.0025, fixed ends, native",)  # where g++ builds it
 
 # Peak of this machine's CPU: 2 cores x 2.6 GHz x 2 AVX-512 FMA units x 2 flops x lanes
 # (16 in float32, 8 in float64).  An assumption about the FMA units, stated as such.
@@ -612,8 +613,12 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
         top = 3 if quick else 8
         if max_n is not None:
             top = min(top, max(0, int(math.floor(math.log2(max_n / 400))) + 1))
+        if quick and not configs:
+            from . import native
+
+            configs = QUICK_CONFIGS + (QUICK_NATIVE if native.available() else ())
         rows = accuracy(
-            configs or (QUICK_CONFIGS if quick else None),
+            configs,
             range(top),
             out=out,
             log=log,
