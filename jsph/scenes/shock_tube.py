@@ -235,7 +235,7 @@ def from_dict(config: dict) -> ShockTube:
 # The book's (and the seed paper's) numerical options, exactly.
 BOOK = ShockTube()
 
-# The project's default scheme (chosen by measurement; see README "Default scheme").
+# The project's default scheme (chosen by measurement; see the ablation table in README "The shock tube").
 DEFAULT = ShockTube(
     kernel="quintic",
     h=None,
