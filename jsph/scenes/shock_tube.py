@@ -235,7 +235,8 @@ def from_dict(config: dict) -> ShockTube:
 # The book's (and the seed paper's) numerical options, exactly.
 BOOK = ShockTube()
 
-# The project's default scheme (chosen by measurement; see the ablation table in README "The shock tube").
+# The project's default scheme (chosen by measurement: the ablation table in the README's
+# "The shock tube").
 DEFAULT = ShockTube(
     kernel="quintic",
     h=None,
