@@ -22,7 +22,6 @@ import numpy as np
 import optax
 
 from . import integrate
-from .neighbours import SortedNeighbours
 from .scenes import shock_tube as st
 from .state import Params
 
@@ -159,7 +158,7 @@ def prepare(
     t_end within them.
     """
     scene, particles, params = st.build(cfg)
-    search = SortedNeighbours(capacity_multiplier=1.0)
+    search = integrate.sorted_search(scene, capacity_multiplier=1.0)
     res = integrate.run(scene, particles, params, t_end=cfg.t_end, search=search, keep_frames=False)
     if cfg.dt is not None:
         n_steps = res.steps

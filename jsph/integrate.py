@@ -90,10 +90,17 @@ GRADH_MARGIN = 1.2  # grad-h solves h within this factor of its estimate; the se
 def cutoff_radius(scene: Scene, h: Array) -> Array:
     """The 1D search's cut-offs (``SortedNeighbours``): support x h_a per particle, so that
     the list holds the pairs within the pair-mean kernel's support; grad-h gives each h_a its
-    own kernel and solves it within ``GRADH_MARGIN``, so there one radius covers all."""
+    own kernel and solves it within ``GRADH_MARGIN`` of h_a, so there the cut-off is
+    ``GRADH_MARGIN`` x support x h_a, for the search's pairs="max" (``sorted_search``)."""
     if scene.h_mode == "gradh":
-        return GRADH_MARGIN * scene.kernel.support * jnp.max(h)
+        return GRADH_MARGIN * scene.kernel.support * h
     return scene.kernel.support * h
+
+
+def sorted_search(scene: Scene, **options) -> nb.SortedNeighbours:
+    """The 1D search for ``scene``: pairs within the pair-mean cut-off, or for grad-h within
+    either particle's own (``SortedNeighbours(pairs="max")``)."""
+    return nb.SortedNeighbours(pairs="max" if scene.h_mode == "gradh" else "mean", **options)
 
 
 def smoothing_length(scene: Scene, p: Particles) -> Array:
@@ -1150,11 +1157,12 @@ def run(
             raise ValueError(
                 f"fluid particle {i} at x={np.asarray(particles.x[i])} is outside the walls"
             )
-    search = nb.SortedNeighbours() if search is None else search
-    if scene.h_mode == "gradh" and not isinstance(search, nb.SortedNeighbours):
+    search = sorted_search(scene) if search is None else search
+    if scene.h_mode == "gradh" and getattr(search, "pairs", None) != "max":
         raise ValueError(
-            "h_mode='gradh' needs a search with one cut-off for all pairs (SortedNeighbours); "
-            f"{type(search).__name__} lists pairs by their mean h"
+            "h_mode='gradh' needs the pairs inside either particle's own kernel, "
+            "SortedNeighbours(pairs='max') (integrate.sorted_search); got "
+            f"{search!r}, which lists pairs by their mean h"
         )
     if resume is not None:
         carry = restore(scene, search, resume, params, t_end)

@@ -4,7 +4,8 @@ the value ``N`` (one past the last particle) marks an empty slot.  Self-pairs ar
 * 1D: jax-md's cell lists refuse dimension 1, so the line is searched by sorting:
   ``argsort`` + two ``searchsorted`` give each particle's window of candidates in
   O(N log N), exactly (no candidate beyond the cutoff, none missed).  The cut-off is per
-  pair, (c_a + c_b) / 2, and the last order is reused while it still sorts the line.
+  pair, (c_a + c_b) / 2 (or max(c_a, c_b), ``pairs="max"``, for grad-h's own-h kernels),
+  and the last order is reused while it still sorts the line.
 * 2D/3D, ``GridNeighbours`` (the default): a cell search by sorting.  Particles are sorted by
   cell (z fastest), so each column of 3 (or 5) neighbouring cells along the last axis is one
   contiguous run of the sorted order; candidates are gathered run by run, tested against the
@@ -64,6 +65,10 @@ class SortedNeighbours:
     |x_a - x_b| < (c_a + c_b) / 2, so with c_a = support x h_a the list holds exactly the
     pairs inside the pair-mean kernel's support.  Each row's candidates are the sorted run
     within (c_a + max c) / 2 of it; K slots hold a run, and a longer run is an overflow.
+    With ``pairs="max"`` they are neighbours when |x_a - x_b| < max(c_a, c_b), the pairs
+    inside either one's own kernel (grad-h); a row's run then reaches from the first point
+    whose cut-off (or a's) covers a to the last, found by a running max of x_b + c_b and a
+    running min of x_b - c_b, so only the rows near a wide neighbour get a long run.
     The order of the last build is kept and reused while it still sorts the points (in 1D
     particles keep their order, so the sort is skipped on almost every step).
 
@@ -71,9 +76,35 @@ class SortedNeighbours:
     ----------
     capacity_multiplier
         Headroom given to the buffer when allocating, on top of the largest candidate count.
+    pairs
+        "mean" or "max": the pair cut-off from the two radii, as above.
     """
 
     capacity_multiplier: float = 1.25
+    pairs: str = "mean"
+
+    def __post_init__(self):
+        if self.pairs not in ("mean", "max"):
+            raise ValueError(f"SortedNeighbours pairs must be 'mean' or 'max', got {self.pairs!r}")
+
+    def _window(self, xs, cs, xp):
+        """Each sorted point's run of candidates [lo, hi) (``xp``: numpy or jax.numpy)."""
+        if self.pairs == "mean":
+            reach = 0.5 * (cs + cs.max())  # no partner of a lies beyond (c_a + max c) / 2
+            return xp.searchsorted(xs, xs - reach, "left"), xp.searchsorted(xs, xs + reach, "right")
+        # b < a is a partner iff x_b > x_a - c_a or x_b + c_b > x_a; b > a, mirrored
+        reach_in = xp.maximum.accumulate(xs + cs)
+        reach_out = xp.minimum.accumulate((xs - cs)[::-1])[::-1]
+        lo = xp.minimum(
+            xp.searchsorted(xs, xs - cs, "left"), xp.searchsorted(reach_in, xs, "right")
+        )
+        hi = xp.maximum(
+            xp.searchsorted(xs, xs + cs, "right"), xp.searchsorted(reach_out, xs, "left")
+        )
+        return lo, hi
+
+    def _within(self, d, ca, cb):
+        return d < (jnp.maximum(ca, cb) if self.pairs == "max" else 0.5 * (ca + cb))
 
     def _build(self, x: Array, cutoff, capacity: int, order=None) -> SortedList:
         xs1 = x[:, 0]
@@ -87,16 +118,14 @@ class SortedNeighbours:
                 jnp.all(xp[1:] >= xp[:-1]), lambda: order, lambda: jnp.argsort(xs1)
             )
         xs, cs = xs1[order], c[order]
-        reach = 0.5 * (cs + jnp.max(c))  # no partner of a lies beyond (c_a + max c) / 2
-        lo = jnp.searchsorted(xs, xs - reach, side="left")
-        hi = jnp.searchsorted(xs, xs + reach, side="right")
+        lo, hi = self._window(xs, cs, jnp)
         rank = jnp.zeros(n, order.dtype).at[order].set(jnp.arange(n, dtype=order.dtype))
         pos = lo[rank][:, None] + jnp.arange(capacity)[None, :]  # [N, K] in sorted order
         valid = pos < hi[rank][:, None]
         at = jnp.clip(pos, 0, n - 1)
         cand = order[at]
         me = jnp.arange(n, dtype=order.dtype)[:, None]
-        within = jnp.abs(xs[at] - xs1[:, None]) < 0.5 * (cs[at] + c[:, None])
+        within = self._within(jnp.abs(xs[at] - xs1[:, None]), c[:, None], cs[at])
         valid = valid & (cand != me) & within
         count = jnp.max(hi - lo)
         return SortedList(
@@ -118,8 +147,8 @@ class SortedNeighbours:
         order = np.argsort(xs1)
         xs = xs1[order]
         c = np.broadcast_to(np.asarray(cutoff, float), xs1.shape)[order]
-        reach = 0.5 * (c + c.max())
-        count = np.searchsorted(xs, xs + reach, "right") - np.searchsorted(xs, xs - reach)
+        lo, hi = self._window(xs, c, np)
+        count = hi - lo
         capacity = int(np.ceil(count.max() * self.capacity_multiplier)) + extra_capacity
         return self.with_capacity(x, cutoff, max(capacity, 1))
 

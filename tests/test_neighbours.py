@@ -69,6 +69,35 @@ def test_sorted_1d_per_particle_cutoff_is_the_pair_mean():
     assert want < nb.pairs_of(wide.idx)
 
 
+def _max_cutoff_pairs(x, c):
+    """Ordered pairs with |x_a - x_b| < max(c_a, c_b) (numpy reference)."""
+    d = np.abs(x[:, None, 0] - x[None, :, 0])
+    a, b = np.nonzero((d < np.maximum(c[:, None], c[None, :])) & ~np.eye(len(x), dtype=bool))
+    return set(zip(a.tolist(), b.tolist(), strict=True))
+
+
+def test_sorted_1d_max_rule_lists_the_pairs_inside_either_radius():
+    """pairs="max": |x_ab| < max(c_a, c_b), as grad-h's own-h kernels need; the dense side's
+    runs stay short away from the jump, so K is well under one (the largest) radius's."""
+    rng = np.random.default_rng(3)
+    x = jump_1d()[rng.permutation(400)]
+    c = 3.6 * np.where(x[:, 0] < 0, 0.6 / 320, 0.6 / 80)
+    search = nb.SortedNeighbours(pairs="max")
+    nbrs = search.allocate(jnp.asarray(x), c)
+    assert not bool(nbrs.did_buffer_overflow)
+    want = _max_cutoff_pairs(x, c)
+    assert nb.pairs_of(nbrs.idx) == want
+    assert _mean_cutoff_pairs(x, c) < want  # more than the pair mean's
+    wide = search.allocate(jnp.asarray(x), float(c.max()))
+    assert 2 * nbrs.idx.shape[1] < wide.idx.shape[1]
+    y = x + rng.normal(scale=2e-4, size=x.shape)  # the jitted update agrees
+    new = search.update(jnp.asarray(y), nbrs, jnp.asarray(c))
+    assert not bool(new.did_buffer_overflow)
+    assert nb.pairs_of(new.idx) == _max_cutoff_pairs(y, c)
+    with pytest.raises(ValueError, match="'mean' or 'max'"):
+        nb.SortedNeighbours(pairs="min")
+
+
 def test_sorted_1d_update_after_particles_swap_places():
     """The kept order no longer sorts the line: the update sorts again, and the list is right."""
     x = jump_1d()

@@ -262,7 +262,7 @@ def test_grad_h_solves_h_and_rho_together_and_conserves_energy():
     assert res["energy_drift"] < 1e-10
     scene, p, params = st.build(cfg)
     assert scene.h_mode == "gradh"
-    search = nb.SortedNeighbours()
+    search = integrate.sorted_search(scene)
     state = p._replace(
         x=jnp.asarray(fr["x"]), rho=jnp.asarray(fr["rho"]), h=jnp.asarray(fr["h"]),
         e=jnp.asarray(fr["e"]), v=jnp.asarray(fr["v"]),
@@ -278,10 +278,11 @@ def test_grad_h_solves_h_and_rho_together_and_conserves_energy():
     assert np.abs(omega[mob] - 1).max() > 0.05  # the jumps make Omega differ from 1
 
 
-def test_grad_h_refuses_a_search_without_one_cutoff():
+def test_grad_h_refuses_a_search_by_the_mean_h():
     scene, p, params = st.build(st.DEFAULT.replace(grad_h=True))
     grid = nb.GridNeighbours(lo=(-1.0,), hi=(1.0,), r_cutoff=0.1)
-    with pytest.raises(ValueError, match="needs a search with one cut-off"):
-        integrate.run(scene, p, params, t_end=0.01, search=grid)
+    for search in (grid, nb.SortedNeighbours()):
+        with pytest.raises(ValueError, match="either particle's own kernel"):
+            integrate.run(scene, p, params, t_end=0.01, search=search)
     with pytest.raises(ValueError, match="grad_h needs the adaptive h"):
         st.BOOK.replace(grad_h=True).validate()
