@@ -63,6 +63,7 @@ CONFIGS: dict[str, dict] = {
     # the same equations as "default" and "centred, CFL 0.5", their pair sums compiled
     "default, native": {"native": True},
     "centred, CFL 0.5, native": {"layout": "centred", "cfl": 0.5, "native": True},
+    "centred, grad-h, native": {"layout": "centred", "grad_h": True, "native": True},
     # float32's accuracy cost: two of the above in single precision
     "default, native, float32": {"native": True, "dtype": "float32"},
     "quintic, h 0.0075, dt 0.0025, fixed ends, native, float32": {

@@ -304,7 +304,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
             alpha = p.av[:nr]
             dav = _switch_rate(p, physics.continuity_rate(pairs, m_cols, va), rho, h, c, params)
     if gh is not None:
-        acc = physics.grad_h_momentum_rate(pairs, gh, m_cols, pc, rc, cols(omega), pi)
+        acc = physics.grad_h_momentum_rate(pairs, gh, m_cols, pc / (cols(omega) * rc**2), pi)
     elif phases:  # pressure in the interface form; eq. (5) carries the viscosity only
         acc = physics.interface_pressure_rate(pairs, m_cols, rc, pc)
         if scene.viscosity:
@@ -549,6 +549,9 @@ def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, c
     n = p.n
     hc = cols(h)
     kern, dim = scene.kernel, scene.dim
+    if scene.h_mode == "gradh":  # h and rho solved together (the list: pairs="max", no mirror)
+        return _native_gradh_forces(scene, p, params, h, idx, xa, va, cols, cols_v, m_cols,
+                                    include)  # fmt: skip
     rho_rows = native.density(xa, hc, m_cols, idx, kernel=kern, dim=dim, include=include,
                               once=mirror is not None)  # fmt: skip
     rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)  # eq. (6)
@@ -561,6 +564,37 @@ def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, c
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
                                           acc, mu_max, params.alpha)  # fmt: skip
     return Forces(lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None,
+                  NativeTerms(s_e, xa), cols, cols_v, m_cols, pc, rc)  # fmt: skip
+
+
+def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols,
+                         cols_v, m_cols, include) -> Forces:  # fmt: skip
+    """``_native_forces`` for grad-h: ``physics.solve_h`` over the compiled own-h density,
+    then the compiled grad-h momentum; the same equations as the unblocked path's."""
+    n, nr = p.n, idx.shape[0]
+    hc = cols(h)  # the estimate the list was searched with
+    kern, dim = scene.kernel, scene.dim
+    evolves = _evolves(scene, p)
+
+    def sums(h_rows):
+        hk = jnp.concatenate([h_rows, hc[nr:]])
+        return native.density_own(xa, hk, m_cols, idx, kernel=kern, dim=dim, include=include)
+
+    hr, rho_r, omega_r = physics.solve_h(sums, hc[:nr], m_cols[:nr], dim, scene.eta,
+                                         solve=p.mobile[:nr], h_max=scene.h_max,
+                                         clip=GRADH_MARGIN)  # fmt: skip
+    rho = jnp.where(evolves, _pad(rho_r, n), p.rho)
+    omega = jnp.where(evolves, _pad(omega_r, n), 1.0)
+    h = jnp.where(p.mobile, _pad(hr, n), h)
+    pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
+    acc, mu_max, s_e = native.momentum_gradh(
+        xa, va, jnp.concatenate([hr, hc[nr:]]), m_cols, pc / (cols(omega) * rc**2), rc,
+        cols(c), hc, idx, alpha=params.alpha, beta=params.beta, eps=params.eps, kernel=kern,
+        dim=dim, viscous=scene.viscosity, include=include,
+    )  # fmt: skip
+    lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
+                                          acc, mu_max, params.alpha)  # fmt: skip
+    return Forces(lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, omega,
                   NativeTerms(s_e, xa), cols, cols_v, m_cols, pc, rc)  # fmt: skip
 
 
@@ -677,16 +711,8 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
         elif isinstance(f.g_e, tuple):  # pairs evaluated once
             de = _pair_once_heating(f, v, f.pairs.j.shape[0])
         elif f.gradh is not None:  # its energy equation is the own-pressure form
-            de = physics.grad_h_energy_rate(
-                f.pairs,
-                f.gradh,
-                f.m_cols,
-                f.p_cols,
-                f.rho_cols,
-                f.cols(f.omega),
-                f.pi,
-                f.cols_v(v),
-            )
+            q = f.p_cols / (f.cols(f.omega) * f.rho_cols**2)
+            de = physics.grad_h_energy_rate(f.pairs, f.gradh, f.m_cols, q, f.pi, f.cols_v(v))
         else:
             t_e = f.t_ab
             if scene.energy_form == "own":

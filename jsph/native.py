@@ -19,6 +19,7 @@ Functions
 density : rho_a = m_a W(0, h_a) + sum_b m_b W_ab                          # eq. (6)
 momentum : dv_a = -sum_b m_b t_ab grad_a W_ab, Pi_ab in t_ab              # eqs. (5), (9)-(11)
 heating : de_a = 1/2 sum_b s_ab u_ab . x_ab with momentum's pair factors    # eq. (8)
+density_own, momentum_gradh : grad-h's own-h density (and d rho / d h) and momentum
 grid_build : the cell search of ``neighbours.GridNeighbours`` (integer output, no gradient)
 mirror : for each entry of a symmetric list, its slot in the other row (each pair once)
 """
@@ -49,6 +50,8 @@ __all__ = [
     "density",
     "momentum",
     "heating",
+    "density_own",
+    "momentum_gradh",
     "grid_build",
     "mirror",
 ]
@@ -99,7 +102,7 @@ def _load() -> bool:
         return _state["ok"]
     try:
         lib = ctypes.cdll.LoadLibrary(str(_build()))
-        for name in ("Density", "Momentum", "Heating", "Grid"):
+        for name in ("Density", "Momentum", "Heating", "Grid", "DensityOwn", "MomentumGradH"):
             for dt in ("F32", "F64"):
                 fn = getattr(lib, f"Jsph{name}{dt}")
                 jax.ffi.register_ffi_target(
@@ -354,6 +357,146 @@ def heating(x: Array, u: Array, s_e: Array, idx: Array, *, dim: int) -> Array:
     idx : [R, K] the neighbour list ``momentum`` was given.
     """
     return _heating(dim, x, u, s_e, idx)
+
+
+# ---- grad-h ------------------------------------------------------------------------------
+
+
+def _density_own_ref(kname: str, dim: int, x, h, m, inc, idx):
+    """The JAX form of ``density_own``."""
+    pairs = _geometry(kname, dim, x, h, inc, idx)
+    return physics.own_h_sums(pairs, m, h[: idx.shape[0]], kernels.get(kname), dim)
+
+
+def _density_own_call(kname: str, dim: int, x, h, m, inc, idx):
+    r = idx.shape[0]
+    call = jax.ffi.ffi_call(
+        _target("densityown", x.dtype),
+        (jax.ShapeDtypeStruct((r,), x.dtype), jax.ShapeDtypeStruct((r,), x.dtype)),
+        vmap_method="sequential",
+    )
+    sigma = kernels.get(kname).sigma(dim)
+    pts = jnp.concatenate([x, h[:, None], m[:, None], inc[:, None]], axis=1)
+    return call(pts, idx.astype(jnp.int32), dim=np.int64(dim), kernel=np.int64(KERNELS[kname]),
+                sigma=np.float64(sigma))  # fmt: skip
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
+def _density_own(kname, dim, x, h, m, inc, idx):
+    return _density_own_call(kname, dim, x, h, m, inc, idx)
+
+
+def _density_own_fwd(kname, dim, x, h, m, inc, idx):
+    return _density_own_call(kname, dim, x, h, m, inc, idx), (x, h, m, inc, idx)
+
+
+def _density_own_bwd(kname, dim, res, g):
+    x, h, m, inc, idx = res
+    _, vjp = jax.vjp(lambda *a: _density_own_ref(kname, dim, *a, inc, idx), x, h, m)
+    return (*vjp(g), None, None)
+
+
+_density_own.defvjp(_density_own_fwd, _density_own_bwd)
+
+
+def density_own(x: Array, h: Array, m: Array, idx: Array, *, kernel: kernels.Kernel, dim: int,
+                include: Array | None = None) -> tuple[Array, Array]:  # fmt: skip
+    """rho_a = m_a W(0, h_a) + sum_b m_b W(r_ab, h_a), each row with its own h_a (grad-h),
+    and d rho_a / d h_a, as ``physics.own_h_sums``.
+
+    Parameters as ``density``'s (only the rows' own h enter).  Returns rho and
+    d rho / d h, [R] each.
+    """
+    inc = jnp.ones_like(h) if include is None else include.astype(h.dtype)
+    return _density_own(kernel.name, dim, x, h, m, inc, idx)
+
+
+def _momentum_gradh_ref(kname, dim, viscous, x, v, h, m, q, rho, c, inc, hv, idx, coef):
+    """The JAX form of ``momentum_gradh``."""
+    kern = kernels.get(kname)
+    pairs = _geometry(kname, dim, x, hv, inc, idx)  # pairs.h: the searched h, for Pi_ab
+    dw_a, dw_b = physics.own_h_gradients(pairs, h, kern, dim)
+    gh = physics.GradH(h=h, rho=None, omega=None, dw_a=dw_a, dw_b=dw_b)
+    pi = jnp.zeros(idx.shape, x.dtype)
+    mu_max = jnp.zeros(idx.shape[0], x.dtype)
+    if viscous:
+        pi, mu = physics.viscosity(pairs, v, rho, c, _Coef(*coef))
+        mu_max = jnp.max(mu, axis=1)
+    acc = physics.grad_h_momentum_rate(pairs, gh, m, q, pi)
+    hr = physics.rows(h, pairs)[:, None]
+    dwdr_a = jnp.where(pairs.mask, kern.dw_dr(pairs.r, hr, dim), 0.0)
+    dwdr_b = jnp.where(pairs.mask, kern.dw_dr(pairs.r, physics.gather(h, idx), dim), 0.0)
+    qa = physics.rows(q, pairs)[:, None]
+    s_e = physics.gather(m, idx) * (2 * qa * dwdr_a + 0.5 * pi * (dwdr_a + dwdr_b)) / pairs.r
+    return acc, mu_max, s_e
+
+
+def _momentum_gradh_call(kname, dim, viscous, x, v, h, m, q, rho, c, inc, hv, idx, coef):
+    r, k = idx.shape
+    call = jax.ffi.ffi_call(
+        _target("momentumgradh", x.dtype),
+        (
+            jax.ShapeDtypeStruct((r, dim), x.dtype),
+            jax.ShapeDtypeStruct((r,), x.dtype),
+            jax.ShapeDtypeStruct((r, k), x.dtype),
+        ),
+        vmap_method="sequential",
+    )
+    sigma = kernels.get(kname).sigma(dim)
+    pts = jnp.concatenate([x, v, jnp.stack([h, m, q, rho, c, inc, hv], axis=1)], axis=1)
+    return call(pts, idx.astype(jnp.int32), coef, dim=np.int64(dim),
+                kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma),
+                viscous=viscous)  # fmt: skip
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2))
+def _momentum_gradh(kname, dim, viscous, x, v, h, m, q, rho, c, inc, hv, idx, coef):
+    return _momentum_gradh_call(kname, dim, viscous, x, v, h, m, q, rho, c, inc, hv, idx, coef)
+
+
+def _momentum_gradh_fwd(kname, dim, viscous, *args):
+    return _momentum_gradh_call(kname, dim, viscous, *args), args
+
+
+def _momentum_gradh_bwd(kname, dim, viscous, res, g):
+    x, v, h, m, q, rho, c, inc, hv, idx, coef = res
+
+    def ref(x_, v_, h_, m_, q_, rho_, c_, hv_, coef_):
+        return _momentum_gradh_ref(kname, dim, viscous, x_, v_, h_, m_, q_, rho_, c_, inc, hv_,
+                                   idx, coef_)  # fmt: skip
+
+    _, vjp = jax.vjp(ref, x, v, h, m, q, rho, c, hv, coef)
+    gx, gv, gh, gm, gq, grho, gc, ghv, gcoef = vjp(g)
+    return gx, gv, gh, gm, gq, grho, gc, None, ghv, None, gcoef
+
+
+_momentum_gradh.defvjp(_momentum_gradh_fwd, _momentum_gradh_bwd)
+
+
+def momentum_gradh(x: Array, v: Array, h: Array, m: Array, q: Array, rho: Array, c: Array,
+                   hv: Array, idx: Array, *, alpha, beta, eps, kernel: kernels.Kernel, dim: int,
+                   viscous: bool = True, include: Array | None = None
+                   ) -> tuple[Array, Array, Array]:  # fmt: skip
+    """grad-h's momentum pair sum (Springel & Hernquist 2002), as
+    ``physics.grad_h_momentum_rate``:
+
+        dv_a = -sum_b m_b [q_a grad_a W(h_a) + q_b grad_a W(h_b)
+                           + Pi_ab (grad_a W(h_a) + grad_a W(h_b)) / 2]
+
+    with q = P / (Omega rho^2), and Pi_ab as ``momentum``'s at the pair mean of ``hv`` (the
+    h the list was searched with).  Other parameters as ``momentum``'s.
+
+    Returns
+    -------
+    acc, mu_max : as ``momentum``'s.
+    s_e : [R, K] m_b [2 q_a (dW/dr)(h_a) + Pi_ab ((dW/dr)(h_a) + (dW/dr)(h_b)) / 2] / r_ab,
+        so that de_a/dt = 1/2 sum_b s_ab u_ab . x_ab (``heating``) is
+        ``physics.grad_h_energy_rate``.
+    """
+    inc = jnp.ones_like(h) if include is None else include.astype(h.dtype)
+    coef = jnp.stack([jnp.asarray(a, x.dtype) for a in (alpha, beta, eps)])
+    return _momentum_gradh(kernel.name, dim, bool(viscous), x, v, h, m, q, rho, c, inc, hv, idx,
+                           coef)  # fmt: skip
 
 
 # ---- neighbour search ------------------------------------------------------------------

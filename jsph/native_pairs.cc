@@ -1,6 +1,7 @@
 // jsph's compiled pair sums: the summation density (eq. 6), the momentum (eq. 5) with
 // Monaghan's artificial viscosity (eqs. 9-11) and the energy (eq. 8), each one loop over a
-// row's listed pairs; and the cell search that builds those lists (grid_build).
+// row's listed pairs; grad-h's own-h density and momentum (density_own, momentum_gradh); and
+// the cell search that builds those lists (grid_build).
 //
 // The same equations as jsph/physics.py (geometry, summation_density, pressure_term,
 // viscosity, momentum_rate), for a dense neighbour list idx[R, K] (M marks an empty slot)
@@ -13,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <type_traits>
 #include <vector>
 
 #include <omp.h>
@@ -101,6 +103,16 @@ inline int64_t listed_prefix(const int32_t* row, int64_t K, int64_t M) {
   return n;
 }
 
+// Pi_ab of a pair in the sums that approaches (v_ab . x_ab < 0; else 0), and its -phi_ab
+// (else 0) for the time step                                                 # eqs. (9), (10)
+template <typename T>
+inline T monaghan(T vx, T r, T hab, T cab, T rab, T alpha, T beta, T e2, bool on, T& neg_phi) {
+  const T phi = hab * vx / (r * r + e2 * hab * hab);
+  const bool in = on & (vx < T(0));
+  neg_phi = in ? -phi : T(0);
+  return in ? (-alpha * cab * phi + beta * phi * phi) / rab : T(0);
+}
+
 // rho_a = m_a W(0, h_a) + sum_b m_b W(r_ab, h_ab)                 # eq. (6)
 // pts[M, D + 3]: x (D), h, m, include -- one row per point, so a neighbour is one load
 template <typename T, int KER, int D>
@@ -176,12 +188,11 @@ void momentum(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M,
       const T dwdr = sigma / (ipow<T, D>(hab) * hab) * df;
       T t = qa + qb;
       if (viscous) {
-        const T phi = hab * vx / (r * r + e2 * hab * hab);
         const T cab = T(0.5) * (ca + pb[H + 4]);
         const T rab = T(0.5) * (ra + pb[H + 3]);
-        const bool in = on & (vx < T(0));
-        t += in ? (-alpha * cab * phi + beta * phi * phi) / rab : T(0);
-        mu = std::max(mu, in ? -phi : T(0));
+        T neg_phi;
+        t += monaghan(vx, r, hab, cab, rab, alpha, beta, e2, on, neg_phi);
+        mu = std::max(mu, neg_phi);
       }
       const T te = own ? (t - qb + qa) : t;
       const T s = on ? dwdr / r * pb[H + 1] : T(0);  // m_b (dW/dr) / r, 0 off the list
@@ -220,6 +231,100 @@ void heating(const T* pts, const int32_t* idx, const T* se, int64_t R, int64_t K
       sum += s_row[k] * ux;  // s is 0 off the list
     }
     de[a] = T(0.5) * sum;
+  }
+}
+
+// grad-h (Springel & Hernquist 2002): each particle's own kernel W(r, h_a).
+// rho_a(h_a) = m_a W(0, h_a) + sum_b m_b W(r_ab, h_a) and d rho_a / d h_a, for the Newton
+// solve of rho_a = m_a (eta / h_a)^d (jsph/physics.py, own_h_sums); pts as density()'s
+template <typename T, int KER, int D>
+void density_own(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T sigma,
+                 T* rho, T* drho) {
+  constexpr int W = D + 3;
+#pragma omp parallel for schedule(static)
+  for (int64_t a = 0; a < R; ++a) {
+    T f0, df0;
+    Kern<T, KER, D>::f_df(T(0), f0, df0);
+    const T* pa = pts + a * W;
+    const T ha = pa[D], ma = pa[D + 1];
+    const T w = sigma / ipow<T, D>(ha), wh = w / ha;  // W = w f(q), dW/dh = -wh (D f + q f')
+    T s = ma * w * f0, sh = -ma * wh * (T(D) * f0);
+    const int32_t* row = idx + a * K;
+    const int64_t n = listed_prefix(row, K, M);
+#pragma omp simd reduction(+ : s, sh)
+    for (int64_t k = 0; k < n; ++k) {
+      const int32_t b = row[k];
+      const bool listed = b < M;
+      const T* pb = pts + int64_t(listed ? b : 0) * W;
+      const T mb = (listed & (pb[D + 2] != T(0))) ? pb[D + 1] : T(0);
+      const T q = distance<T, D>(pa, pb) / ha;
+      T f, df;
+      Kern<T, KER, D>::f_df(q, f, df);
+      s += mb * w * f;
+      sh -= mb * wh * (T(D) * f + q * df);
+    }
+    rho[a] = s;
+    drho[a] = sh;
+  }
+}
+
+// dv_a = -sum_b m_b [q_a dW_a + q_b dW_b + Pi_ab (dW_a + dW_b) / 2] x_ab / r_ab, with
+// dW_a = (dW/dr)(r_ab, h_a) and q = P / (Omega rho^2); Pi_ab as momentum()'s, at the
+// pair mean of the h the list was searched with (hv)            # eqs. (5), (9)-(11), grad-h
+// mu_a as momentum()'s, and the energy's pair factors
+// s_ab = m_b [2 q_a dW_a + Pi_ab (dW_a + dW_b) / 2] / r_ab: de_a/dt = 1/2 sum_b s_ab
+// v_ab . x_ab (eq. 8 in the own-pressure form grad-h conserves energy with)
+template <typename T, int KER, int D>
+void momentum_gradh(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T sigma,
+                    T alpha, T beta, T eps, bool viscous, T* acc, T* mu_out, T* se) {
+  // pts[M, 2 D + 7]: x (D), v (D), h, m, q = P / (Omega rho^2), rho, c, include, hv
+  constexpr int W = 2 * D + 7, H = 2 * D;
+  const T e2 = eps * eps;
+#pragma omp parallel for schedule(static)
+  for (int64_t a = 0; a < R; ++a) {
+    const T* pa = pts + a * W;
+    const T ha = pa[H], qa = pa[H + 2], ra = pa[H + 3], ca = pa[H + 4], hva = pa[H + 6];
+    const T wa = sigma / (ipow<T, D>(ha) * ha);
+    const int32_t* row = idx + a * K;
+    T* s_row = se + a * K;
+    T ax = 0, ay = 0, az = 0, mu = 0;
+    const int64_t n = listed_prefix(row, K, M);
+    for (int64_t k = n; k < K; ++k) s_row[k] = T(0);
+#pragma omp simd reduction(+ : ax, ay, az) reduction(max : mu)
+    for (int64_t k = 0; k < n; ++k) {
+      const int32_t b = row[k];
+      const bool listed = b < M;
+      const T* pb = pts + int64_t(listed ? b : 0) * W;
+      const bool on = listed & (pb[H + 5] != T(0));
+      T dx[D], vx;
+      T r = separation<T, D>(pa, pb, dx, vx);
+      r = on ? r : T(1);
+      const T hb = pb[H];
+      T f, dfa, dfb;
+      Kern<T, KER, D>::f_df(r / ha, f, dfa);
+      Kern<T, KER, D>::f_df(r / hb, f, dfb);
+      const T dwa = wa * dfa, dwb = sigma / (ipow<T, D>(hb) * hb) * dfb;
+      T pi = 0;
+      if (viscous) {
+        const T hvab = T(0.5) * (hva + pb[H + 6]);
+        const T cab = T(0.5) * (ca + pb[H + 4]);
+        const T rab = T(0.5) * (ra + pb[H + 3]);
+        T neg_phi;
+        pi = monaghan(vx, r, hvab, cab, rab, alpha, beta, e2, on, neg_phi);
+        mu = std::max(mu, neg_phi);
+      }
+      const T visc = T(0.5) * pi * (dwa + dwb);
+      const T g = on ? pb[H + 1] / r : T(0);  // m_b / r, 0 off the list
+      const T t = g * (qa * dwa + pb[H + 2] * dwb + visc);
+      ax -= t * dx[0];
+      if constexpr (D > 1) ay -= t * dx[1];
+      if constexpr (D > 2) az -= t * dx[2];
+      s_row[k] = g * (T(2) * qa * dwa + visc);
+    }
+    acc[a * D] = ax;
+    if constexpr (D > 1) acc[a * D + 1] = ay;
+    if constexpr (D > 2) acc[a * D + 2] = az;
+    mu_out[a] = mu;
   }
 }
 
@@ -474,12 +579,9 @@ void momentum_once(const T* pts, const int32_t* idx, const int32_t* mirror, int6
         const T sdw = sigma / (ipow<T, D>(hab) * hab) * df / r;  // (dW/dr) / r
         T t = qa + qb, phi_in = T(0);
         if (viscous) {
-          const T phi = hab * vx / (r * r + e2 * hab * hab);
           const T cab = T(0.5) * (ca + pb[H + 4]);
           const T rab = T(0.5) * (ra + pb[H + 3]);
-          const bool in = vx < T(0);
-          t += in ? (-alpha * cab * phi + beta * phi * phi) / rab : T(0);
-          phi_in = in ? -phi : T(0);
+          t += monaghan(vx, r, hab, cab, rab, alpha, beta, e2, true, phi_in);
         }
         const T fa = inb * pb[H + 1] * sdw, fb = ina * ma * sdw;  // m_b, m_a (dW/dr) / r
         ax -= fa * t * dx[0];
@@ -546,6 +648,23 @@ bool momentum_dim(int64_t dim, A... args) {
 // the row width of the packed points: a check that the caller packed for this dim
 inline bool width_ok(int64_t w, int64_t dim, int64_t per_dim, int64_t extra) {
   return dim >= 1 && dim <= 3 && w == per_dim * dim + extra;
+}
+
+// run(kernel, dimension) with both as compile-time constants (std::integral_constant)
+template <typename F>
+ffi::Error dispatch(int64_t kernel, int64_t dim, F&& run) {
+  auto with_dim = [&](auto ker) {
+    if (dim == 1) return run(ker, std::integral_constant<int, 1>{}), true;
+    if (dim == 2) return run(ker, std::integral_constant<int, 2>{}), true;
+    if (dim == 3) return run(ker, std::integral_constant<int, 3>{}), true;
+    return false;
+  };
+  bool ok = false;
+  if (kernel == CUBIC) ok = with_dim(std::integral_constant<int, CUBIC>{});
+  if (kernel == QUINTIC) ok = with_dim(std::integral_constant<int, QUINTIC>{});
+  if (kernel == WENDLAND) ok = with_dim(std::integral_constant<int, WENDLAND>{});
+  if (!ok) return ffi::Error::InvalidArgument("unsupported kernel or dimension");
+  return ffi::Error::Success();
 }
 
 template <ffi::DataType DT>
@@ -650,6 +769,46 @@ ffi::Error GridImpl(ffi::Buffer<DT> x, ffi::Buffer<DT> rad, ffi::ResultBuffer<ff
   return ffi::Error::Success();
 }
 
+template <ffi::DataType DT>
+ffi::Error DensityOwnImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx,
+                          ffi::ResultBuffer<DT> rho, ffi::ResultBuffer<DT> drho, int64_t dim,
+                          int64_t kernel, double sigma) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || !width_ok(ps[1], dim, 1, 3))
+    return ffi::Error::InvalidArgument("points must be [M, dim + 3]");
+  const int64_t R = shape[0], K = shape[1], M = ps[0];
+  auto run = [&](auto ker, auto d) {
+    density_own<T, decltype(ker)::value, decltype(d)::value>(
+        pts.typed_data(), idx.typed_data(), R, K, M, T(sigma), rho->typed_data(),
+        drho->typed_data());
+  };
+  return dispatch(kernel, dim, run);
+}
+
+template <ffi::DataType DT>
+ffi::Error MomentumGradHImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx,
+                             ffi::Buffer<DT> coef, ffi::ResultBuffer<DT> acc,
+                             ffi::ResultBuffer<DT> mu, ffi::ResultBuffer<DT> se, int64_t dim,
+                             int64_t kernel, double sigma, bool viscous) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || !width_ok(ps[1], dim, 2, 7))
+    return ffi::Error::InvalidArgument("points must be [M, 2 dim + 7]");
+  if (coef.element_count() != 3)
+    return ffi::Error::InvalidArgument("coef must be (alpha, beta, eps)");
+  const int64_t R = shape[0], K = shape[1], M = ps[0];
+  const T* cf = coef.typed_data();
+  auto run = [&](auto ker, auto d) {
+    momentum_gradh<T, decltype(ker)::value, decltype(d)::value>(
+        pts.typed_data(), idx.typed_data(), R, K, M, T(sigma), cf[0], cf[1], cf[2], viscous,
+        acc->typed_data(), mu->typed_data(), se->typed_data());
+  };
+  return dispatch(kernel, dim, run);
+}
+
 ffi::Error MirrorImpl(ffi::Buffer<ffi::S32> idx, ffi::ResultBuffer<ffi::S32> mirror,
                       ffi::ResultBuffer<ffi::S32> missing, int64_t points) {
   auto shape = idx.dimensions();
@@ -724,6 +883,37 @@ JSPH_HEATING_HANDLER(JsphHeatingF64, ffi::F64)
 
 JSPH_GRID_HANDLER(JsphGridF32, ffi::F32)
 JSPH_GRID_HANDLER(JsphGridF64, ffi::F64)
+
+#define JSPH_DENSITY_OWN_HANDLER(NAME, DT)                                                 \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, DensityOwnImpl<DT>,                                  \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim")                                  \
+                                    .Attr<int64_t>("kernel")                               \
+                                    .Attr<double>("sigma"));
+
+JSPH_DENSITY_OWN_HANDLER(JsphDensityOwnF32, ffi::F32)
+JSPH_DENSITY_OWN_HANDLER(JsphDensityOwnF64, ffi::F64)
+
+#define JSPH_MOMENTUM_GRADH_HANDLER(NAME, DT)                                              \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, MomentumGradHImpl<DT>,                               \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim")                                  \
+                                    .Attr<int64_t>("kernel")                               \
+                                    .Attr<double>("sigma")                                 \
+                                    .Attr<bool>("viscous"));
+
+JSPH_MOMENTUM_GRADH_HANDLER(JsphMomentumGradHF32, ffi::F32)
+JSPH_MOMENTUM_GRADH_HANDLER(JsphMomentumGradHF64, ffi::F64)
 
 // mirror_slots, for each pair once (integers only: one handler)
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JsphMirror, MirrorImpl,

@@ -43,6 +43,9 @@ __all__ = [
     "surface_tension_acceleration",
     "adaptive_h",
     "GradH",
+    "own_h_sums",
+    "solve_h",
+    "own_h_gradients",
     "grad_h_terms",
     "grad_h_momentum_rate",
     "grad_h_energy_rate",
@@ -335,7 +338,7 @@ class GradH(NamedTuple):
     dw_b: Array  # [R, K, d] grad_a W(r_ab, h_b)
 
 
-def _own_h_sums(pairs: Pairs, m: Array, h_rows: Array, kernel: Kernel, dim: int):
+def own_h_sums(pairs: Pairs, m: Array, h_rows: Array, kernel: Kernel, dim: int):
     """rho_a(h_a) = sum_b m_b W(r_ab, h_a) and d rho_a / d h_a, self terms included."""
     mb = gather(m, pairs.j)
     ha = h_rows[:, None]
@@ -346,6 +349,52 @@ def _own_h_sums(pairs: Pairs, m: Array, h_rows: Array, kernel: Kernel, dim: int)
         mb * kernel.dw_dh(pairs.r, ha, dim), pairs.mask
     )
     return rho, drho
+
+
+def solve_h(
+    sums,
+    h0: Array,
+    m: Array,
+    dim: int,
+    eta: float,
+    *,
+    solve: Array,
+    iterations: int = 3,
+    h_max: float | None = None,
+    clip: float = 1.2,
+) -> tuple[Array, Array, Array]:
+    """h_a and rho_a with rho_a = sum_b m_b W(r_ab, h_a) and h_a = eta (m_a / rho_a)^(1/d),
+    and Omega_a = 1 + h_a / (d rho_a) d rho_a / d h_a (Springel & Hernquist 2002).
+
+    ``iterations`` Newton steps on g(h) = rho(h) - m (eta / h)^d from ``h0`` (the rows with
+    ``solve`` false keep theirs), h kept within a factor ``clip`` of ``h0``.  ``sums(h)``
+    gives (rho(h), d rho / d h) for the rows (``own_h_sums``, or the compiled pass).
+    Returns h, rho and Omega of the rows.
+    """
+    hr = h0
+    for _ in range(iterations):
+        rho, drho = sums(hr)
+        target = m * (eta / hr) ** dim
+        g = rho - target
+        dg = drho + dim * target / hr
+        step = jnp.where(dg != 0, g / jnp.where(dg != 0, dg, 1.0), 0.0)
+        new = jnp.clip(hr - step, h0 / clip, h0 * clip)
+        if h_max is not None:
+            new = jnp.minimum(new, h_max)
+        hr = jnp.where(solve, new, hr)
+    rho, drho = sums(hr)
+    return hr, rho, 1.0 + hr / (dim * rho) * drho
+
+
+def own_h_gradients(pairs: Pairs, h: Array, kernel: Kernel, dim: int) -> tuple[Array, Array]:
+    """grad_a W(r_ab, h_a) and grad_a W(r_ab, h_b) ([R, K, d] each; 0 off the sums), for the
+    column smoothing lengths ``h``."""
+
+    def grad(hk):
+        dwdr = jnp.where(pairs.mask, kernel.dw_dr(pairs.r, hk, dim), 0.0)
+        return (dwdr / pairs.r)[..., None] * pairs.dx
+
+    return grad(rows(h, pairs)[:, None]), grad(gather(h, pairs.j))
 
 
 def grad_h_terms(
@@ -361,61 +410,45 @@ def grad_h_terms(
     h_max: float | None = None,
     clip: float = 1.2,
 ) -> GradH:
-    """Consistent h and density, and Springel & Hernquist's (2002) grad-h factor.
+    """Consistent h and density, the grad-h factor and the own-h kernel gradients.
 
-    h_a and rho_a solve rho_a = sum_b m_b W(r_ab, h_a) with h_a = eta (m_a / rho_a)^(1/d):
-    ``iterations`` Newton steps on g(h) = rho(h) - m (eta / h)^d from the given h (the rows
-    with ``solve`` false keep theirs), h kept within a factor ``clip`` of the given h.  Then
-    Omega_a = 1 + h_a / (d rho_a) d rho_a / d h_a.
+    ``solve_h`` from the column smoothing lengths ``h`` (its estimate) with ``own_h_sums``
+    over ``pairs``, then ``own_h_gradients`` at the solved h.
     """
     nr = pairs.j.shape[0]
-    hr = h0 = rows(h, pairs)
-    mr = rows(m, pairs)
-    for _ in range(iterations):
-        rho, drho = _own_h_sums(pairs, m, hr, kernel, dim)
-        target = mr * (eta / hr) ** dim
-        g = rho - target
-        dg = drho + dim * target / hr
-        step = jnp.where(dg != 0, g / jnp.where(dg != 0, dg, 1.0), 0.0)
-        new = jnp.clip(hr - step, h0 / clip, h0 * clip)
-        if h_max is not None:
-            new = jnp.minimum(new, h_max)
-        hr = jnp.where(solve, new, hr)
-    rho, drho = _own_h_sums(pairs, m, hr, kernel, dim)
-    omega = 1.0 + hr / (dim * rho) * drho
+    hr, rho, omega = solve_h(
+        lambda hk: own_h_sums(pairs, m, hk, kernel, dim),
+        rows(h, pairs),
+        rows(m, pairs),
+        dim,
+        eta,
+        solve=solve,
+        iterations=iterations,
+        h_max=h_max,
+        clip=clip,
+    )
     hc = jnp.concatenate([hr, h[nr:]])
-    hb = gather(hc, pairs.j)
-
-    def grad(hk):
-        dwdr = jnp.where(pairs.mask, kernel.dw_dr(pairs.r, hk, dim), 0.0)
-        return (dwdr / pairs.r)[..., None] * pairs.dx
-
-    return GradH(h=hc, rho=rho, omega=omega, dw_a=grad(hr[:, None]), dw_b=grad(hb))
+    dw_a, dw_b = own_h_gradients(pairs, hc, kernel, dim)
+    return GradH(h=hc, rho=rho, omega=omega, dw_a=dw_a, dw_b=dw_b)
 
 
-def grad_h_momentum_rate(
-    pairs: Pairs, gh: GradH, m: Array, p: Array, rho: Array, omega: Array, pi: Array
-) -> Array:
-    """dv_a/dt = -sum_b m_b [P_a/(Omega_a rho_a^2) grad_a W(h_a) + P_b/(Omega_b rho_b^2)
-    grad_a W(h_b) + Pi_ab (grad_a W(h_a) + grad_a W(h_b)) / 2]  (Springel & Hernquist 2002;
-    eqs. 5, 11 with variable h).  ``p``, ``rho``, ``omega`` are column arrays."""
-    q = p / (omega * rho**2)
+def grad_h_momentum_rate(pairs: Pairs, gh: GradH, m: Array, q: Array, pi: Array) -> Array:
+    """dv_a/dt = -sum_b m_b [q_a grad_a W(h_a) + q_b grad_a W(h_b)
+    + Pi_ab (grad_a W(h_a) + grad_a W(h_b)) / 2],  q = P / (Omega rho^2)  (Springel &
+    Hernquist 2002; eqs. 5, 11 with variable h).  ``q`` is a column array."""
     qa = rows(q, pairs)[:, None, None]
     qb = gather(q, pairs.j)[..., None]
     f = qa * gh.dw_a + qb * gh.dw_b + 0.5 * pi[..., None] * (gh.dw_a + gh.dw_b)
     return -_sum(gather(m, pairs.j)[..., None] * f, pairs.mask)
 
 
-def grad_h_energy_rate(
-    pairs: Pairs, gh: GradH, m: Array, p: Array, rho: Array, omega: Array, pi: Array, v: Array
-) -> Array:
-    """de_a/dt = P_a/(Omega_a rho_a^2) sum_b m_b v_ab . grad_a W(h_a)
-    + 1/2 sum_b m_b Pi_ab v_ab . (grad_a W(h_a) + grad_a W(h_b)) / 2  (eq. 8 with variable h;
-    with ``grad_h_momentum_rate`` the total energy is conserved)."""
+def grad_h_energy_rate(pairs: Pairs, gh: GradH, m: Array, q: Array, pi: Array, v: Array) -> Array:
+    """de_a/dt = q_a sum_b m_b v_ab . grad_a W(h_a)
+    + 1/2 sum_b m_b Pi_ab v_ab . (grad_a W(h_a) + grad_a W(h_b)) / 2,  q = P / (Omega rho^2)
+    (eq. 8 with variable h; with ``grad_h_momentum_rate`` the total energy is conserved)."""
     vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
     mb = gather(m, pairs.j)
-    qa = rows(p / (omega * rho**2), pairs)
-    own = qa * _sum(mb * jnp.sum(vab * gh.dw_a, axis=-1), pairs.mask)
+    own = rows(q, pairs) * _sum(mb * jnp.sum(vab * gh.dw_a, axis=-1), pairs.mask)
     visc = 0.25 * _sum(mb * pi * jnp.sum(vab * (gh.dw_a + gh.dw_b), axis=-1), pairs.mask)
     return own + visc
 

@@ -149,7 +149,6 @@ class Scene:
             f"kernel {self.kernel.name!r} (native: {', '.join(KERNELS)})": self.kernel.name
             not in KERNELS,
             f"density={self.density!r}": self.density != "summation",
-            f"h_mode={self.h_mode!r}": self.h_mode == "gradh",
             "several phases": isinstance(self.eos, Phases),
             "switch": self.switch,
             "conductivity": self.conductivity,

@@ -70,6 +70,47 @@ def test_passes_match_the_jax_equations(dim, side, kernel, own, once):
                                atol=1e-12 * float(jnp.max(jnp.abs(de))))  # fmt: skip
 
 
+@pytest.mark.parametrize("dim, side, kernel", [(2, 14, "quintic"), (3, 7, "cubic")])
+def test_grad_h_passes_match_the_jax_equations(dim, side, kernel):
+    """grad-h's own-h density (and d rho / d h) and momentum, each row with its own h,
+    against ``physics.own_h_sums`` and ``physics.grad_h_momentum_rate`` (through the refs)."""
+    a = _box_columns(dim, side)
+    kern = kernels.get(kernel)
+    x, v, h, m, idx, inc = a["x"], a["v"], a["h"], a["m"], a["idx"], a["include"]
+    h_own = h * a["c"] ** 0.1  # own h a few % off the searched one, as after the solve
+    got = native.density_own(x, h_own, m, idx, kernel=kern, dim=dim, include=inc)
+    want = native._density_own_ref(kernel, dim, x, h_own, m, inc.astype(h.dtype), idx)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13 * float(jnp.max(jnp.abs(w))))
+    args = (x, v, h_own, m, a["q"], a["rho"], a["c"])
+    coef = dict(alpha=1.0, beta=2.0, eps=0.1)
+    got = native.momentum_gradh(*args, h, idx, **coef, kernel=kern, dim=dim, include=inc)
+    want = native._momentum_gradh_ref(kernel, dim, True, *args, inc.astype(h.dtype), h, idx,
+                                      jnp.asarray([1.0, 2.0, 0.1]))  # fmt: skip
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(w))))
+    assert float(jnp.max(got[1])) > 0
+
+
+def test_grad_h_shock_tube_native_matches_jax_and_its_gradient():
+    """The grad-h tube (Newton solve over the compiled own-h density, the compiled grad-h
+    momentum and its energy through ``heating``): the JAX path's states, and the same
+    d loss / d alpha through a rollout."""
+    from jsph import calibrate as cal
+
+    cfg = st.DEFAULT.replace(grad_h=True, t_end=0.03)
+    a, b = st.run(cfg), st.run(cfg.replace(native=True))
+    assert a["steps"] == b["steps"] > 5
+    for k in ("x", "v", "rho", "e", "h"):
+        np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=1e-10, atol=1e-12)
+    assert b["energy_drift"] < 1e-10
+    grads = [jax.jit(jax.grad(r.loss))(r.base)
+             for r in (cal.prepare(cfg.replace(native=nat)) for nat in (False, True))]  # fmt: skip
+    ga, gb = float(grads[0].alpha), float(grads[1].alpha)
+    assert np.isfinite(ga) and abs(ga) > 0
+    assert gb == pytest.approx(ga, rel=1e-8)
+
+
 @pytest.mark.parametrize("cfg", [st.DEFAULT, st.BOOK, st.DEFAULT.replace(energy_form="own")],
                          ids=["default", "book", "own-energy"])  # fmt: skip
 def test_shock_tube_native_matches_jax(cfg):
@@ -128,7 +169,7 @@ def test_box_step_native_matches_jax(dim, side, search_native, once):
     "changes, named",
     [({"switch": True}, "switch"), ({"density": "continuity"}, "density='continuity'"),
      ({"kernel": kernels.Gaussian()}, "kernel 'gaussian'"),
-     ({"h_mode": "gradh"}, "h_mode='gradh'")],
+     ({"conductivity": True}, "conductivity")],
 )  # fmt: skip
 def test_native_refuses_what_it_does_not_cover(changes, named):
     with pytest.raises(ValueError, match="native=True does not cover") as err:
