@@ -91,14 +91,22 @@ PEERS = (
 FIELDS = ("rho", "v", "p", "e")  # shock_tube.FIELDS, here so that importing bench skips jax
 
 
-def _shock_tube_config(changes: dict, res: int):
+def shock_tube_config(config: str | dict, resolution: int = 1):
+    """The shock tube of a sweep configuration (a name of ``CONFIGS``, or its changes) at
+    ``resolution`` (400 x resolution particles): ``shock_tube.DEFAULT`` with the changes,
+    or with "book" ``shock_tube.BOOK``, whose h and dt are then divided by the resolution."""
     from .scenes import shock_tube as st
 
-    changes = dict(changes)
+    if isinstance(config, str):
+        if config not in CONFIGS:
+            raise ValueError(f"no sweep configuration {config!r}; they are {list(CONFIGS)}")
+        config = CONFIGS[config]
+    changes = dict(config)
     if changes.pop("book", False):  # constant h and fixed dt, scaled with the spacing
         base = st.BOOK.replace(**changes)
-        return base.replace(resolution=res, h=base.h / res, dt=base.dt / res)
-    return st.DEFAULT.replace(resolution=res, **changes)
+        return base.replace(resolution=resolution, h=base.h / resolution,
+                            dt=base.dt / resolution)  # fmt: skip
+    return st.DEFAULT.replace(resolution=resolution, **changes)
 
 
 def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
@@ -127,7 +135,7 @@ def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
     have = {(r["config"], r["n"]) for r in rows}
     for name in names:
         for k in ks:
-            cfg = _shock_tube_config(CONFIGS[name], 2**k)
+            cfg = shock_tube_config(name, 2**k)
             row = {"config": name, "n": 400 * 2**k}
             if (name, row["n"]) in have:
                 continue

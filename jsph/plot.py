@@ -240,7 +240,7 @@ def accuracy_figure(out, rows: list[dict], peers=(), pareto=None, name="accuracy
     configs = list(dict.fromkeys(r["config"] for r in rows))
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.2 + 0.12 * len(configs)),
                              constrained_layout=True)  # fmt: skip
-    # one colour per configuration (the default cycle has 10; the native ones dashed)
+    # one colour per configuration (the default cycle has 10); native lines dashed, float32 dotted
     colours = dict(
         zip(
             configs,

@@ -82,15 +82,15 @@ plt.loglog(n, l1, "o-"); plt.xlabel("particles"); plt.ylabel("L1(ρ)");""",
     ),
     (
         "code",
-        """from jsph import native
+        """from jsph import bench, native
 nat = native.available()  # the compiled pair sums where g++ builds them
-def constant_h(k):
-    return st.BOOK.replace(ends="fixed", kernel="quintic", h=0.0075 / k, dt=0.0025 / k,
-                           resolution=k, native=nat)
+# two of the benchmark's configurations (bench.CONFIGS), at 400 k particles
+sweep = {"adaptive h (default)": "default (quintic, adaptive h, CFL 0.3)",
+         "constant h, fixed dt": "quintic, h 0.0075, dt 0.0025, fixed ends, native"}
 fig, ax = plt.subplots(figsize=(6, 4))
-for name, make in [("adaptive h (default)", lambda k: st.DEFAULT.replace(resolution=k, native=nat)),
-                   ("constant h, fixed dt", constant_h)]:
-    runs = [st.run(make(k), warmup=True) for k in ks]
+for name, config in sweep.items():
+    runs = [st.run(bench.shock_tube_config(config, k).replace(native=nat), warmup=True)
+            for k in ks]
     for k, r in zip(ks, runs):
         print(f"{name:22s} N={400 * k:5d} L1(rho)={r['l1']['rho']:.5f} "
               f"steps={r['steps']:5d} wall={r['wall_s']:.3f}s")
@@ -242,9 +242,10 @@ for boundary in ("ghost", "dynamic"):
 
 def write(name: str, cells) -> None:
     nb = nbf.v4.new_notebook()
+    # ids numbered, not random, so that regenerating leaves an unchanged notebook unchanged
     nb.cells = [
-        nbf.v4.new_markdown_cell(src) if kind == "md" else nbf.v4.new_code_cell(src)
-        for kind, src in cells
+        (nbf.v4.new_markdown_cell if kind == "md" else nbf.v4.new_code_cell)(src, id=f"c{i:02d}")
+        for i, (kind, src) in enumerate(cells)
     ]
     nb.metadata["kernelspec"] = {
         "name": "python3",

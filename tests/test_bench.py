@@ -116,19 +116,19 @@ def test_constant_h_configs_scale_h_and_dt_with_the_spacing():
     dx; the book's own row is the book's scheme; every configuration validates."""
     from jsph.scenes import shock_tube as st
 
-    assert bench._shock_tube_config(bench.CONFIGS["book (cubic, h 1.5 dx, dt fixed)"], 1) == st.BOOK
-    q = bench._shock_tube_config(
-        bench.CONFIGS["quintic, h 0.0075, dt 0.0025, fixed ends, native"], 4
-    )
+    assert bench.shock_tube_config("book (cubic, h 1.5 dx, dt fixed)", 1) == st.BOOK
+    q = bench.shock_tube_config("quintic, h 0.0075, dt 0.0025, fixed ends, native", 4)
     assert (q.kernel, q.ends, q.native, q.resolution) == ("quintic", "fixed", True, 4)
     assert q.h == pytest.approx(0.0075 / 4) and q.dt == pytest.approx(0.0025 / 4)
-    f = bench._shock_tube_config(bench.CONFIGS["book, fixed ends"], 2)
+    f = bench.shock_tube_config("book, fixed ends", 2)
     assert f == st.BOOK.replace(ends="fixed", resolution=2, h=st.BOOK.h / 2, dt=st.BOOK.dt / 2)
     for name in (
         "default, native, float32",
         "quintic, h 0.0075, dt 0.0025, fixed ends, native, float32",
     ):
-        assert bench._shock_tube_config(bench.CONFIGS[name], 2).dtype == "float32"
+        assert bench.shock_tube_config(name, 2).dtype == "float32"
     for changes in bench.CONFIGS.values():
         for res in (1, 128):
-            bench._shock_tube_config(changes, res).validate()
+            bench.shock_tube_config(changes, res).validate()
+    with pytest.raises(ValueError, match="no sweep configuration 'cubic'"):
+        bench.shock_tube_config("cubic")

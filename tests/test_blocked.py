@@ -44,7 +44,7 @@ def test_blocked_shock_tube_matches_whole_arrays(changes):
     from jsph import bench
     from jsph.scenes import shock_tube as st
 
-    cfg = bench._shock_tube_config(changes, 1).replace(t_end=0.02)
+    cfg = bench.shock_tube_config(changes, 1).replace(t_end=0.02)
     scene, p, params = st.build(cfg)
     assert integrate.blocked(scene)
     whole = dataclasses.replace(scene, block_rows=None)

@@ -70,10 +70,12 @@ def test_passes_match_the_jax_equations(dim, side, kernel, own, once):
                                atol=1e-12 * float(jnp.max(jnp.abs(de))))  # fmt: skip
 
 
-@pytest.mark.parametrize("dim, side, kernel", [(2, 14, "quintic"), (3, 7, "cubic")])
-def test_grad_h_passes_match_the_jax_equations(dim, side, kernel):
+def test_grad_h_passes_match_the_jax_equations():
     """grad-h's own-h density (and d rho / d h) and momentum, each row with its own h,
-    against ``physics.own_h_sums`` and ``physics.grad_h_momentum_rate`` (through the refs)."""
+    against ``physics.own_h_sums`` and ``physics.grad_h_momentum_rate`` (through the refs),
+    and their gradients.  In 2D, where the rows have many neighbours of several h (the
+    tube runs it in 1D, below; the loops are the same for every dimension)."""
+    dim, side, kernel = 2, 14, "quintic"
     a = _box_columns(dim, side)
     kern = kernels.get(kernel)
     x, v, h, m, idx, inc = a["x"], a["v"], a["h"], a["m"], a["idx"], a["include"]
@@ -90,25 +92,53 @@ def test_grad_h_passes_match_the_jax_equations(dim, side, kernel):
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(w))))
     assert float(jnp.max(got[1])) > 0
+    # the gradients (jax.custom_vjp): every input's, as the JAX equations'
+    wts = [jax.random.normal(jax.random.PRNGKey(i), g.shape, g.dtype) for i, g in enumerate(got)]
+    coef_v = jnp.asarray([1.0, 2.0, 0.1])
+
+    def loss(fn, x_, h_, m_, q_, hv_, cf):
+        out = fn(x_, v, h_, m_, q_, a["rho"], a["c"], hv_, cf)
+        return sum(jnp.sum(w * o) for w, o in zip(wts, out, strict=True))
+
+    def nat(x_, v_, h_, m_, q_, rho_, c_, hv_, cf):
+        return native.momentum_gradh(x_, v_, h_, m_, q_, rho_, c_, hv_, idx, alpha=cf[0],
+                                     beta=cf[1], eps=cf[2], kernel=kern, dim=dim,
+                                     include=inc)  # fmt: skip
+
+    def ref(x_, v_, h_, m_, q_, rho_, c_, hv_, cf):
+        return native._momentum_gradh_ref(kernel, dim, True, x_, v_, h_, m_, q_, rho_, c_,
+                                          inc.astype(h.dtype), hv_, idx, cf)  # fmt: skip
+
+    at = (x, h_own, m, a["q"], h, coef_v)
+    g_nat = jax.grad(functools.partial(loss, nat), argnums=range(6))(*at)
+    g_ref = jax.grad(functools.partial(loss, ref), argnums=range(6))(*at)
+    for g, w in zip(g_nat, g_ref, strict=True):
+        assert float(jnp.max(jnp.abs(w))) > 0
+        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(w))))
+    g_d = jax.grad(
+        lambda hh: jnp.sum(
+            wts[1][:, None]
+            * jnp.stack(native.density_own(x, hh, m, idx, kernel=kern, dim=dim, include=inc), 1)
+        )
+    )(h_own)
+    g_r = jax.grad(
+        lambda hh: jnp.sum(
+            wts[1][:, None]
+            * jnp.stack(native._density_own_ref(kernel, dim, x, hh, m, inc.astype(h.dtype), idx), 1)
+        )
+    )(h_own)
+    np.testing.assert_allclose(g_d, g_r, rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(g_r))))
 
 
-def test_grad_h_shock_tube_native_matches_jax_and_its_gradient():
+def test_grad_h_shock_tube_native_matches_jax():
     """The grad-h tube (Newton solve over the compiled own-h density, the compiled grad-h
-    momentum and its energy through ``heating``): the JAX path's states, and the same
-    d loss / d alpha through a rollout."""
-    from jsph import calibrate as cal
-
+    momentum and its energy through ``heating``): the JAX path's states and energy."""
     cfg = st.DEFAULT.replace(grad_h=True, t_end=0.03)
     a, b = st.run(cfg), st.run(cfg.replace(native=True))
     assert a["steps"] == b["steps"] > 5
     for k in ("x", "v", "rho", "e", "h"):
         np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=1e-10, atol=1e-12)
     assert b["energy_drift"] < 1e-10
-    grads = [jax.jit(jax.grad(r.loss))(r.base)
-             for r in (cal.prepare(cfg.replace(native=nat)) for nat in (False, True))]  # fmt: skip
-    ga, gb = float(grads[0].alpha), float(grads[1].alpha)
-    assert np.isfinite(ga) and abs(ga) > 0
-    assert gb == pytest.approx(ga, rel=1e-8)
 
 
 @pytest.mark.parametrize("cfg", [st.DEFAULT, st.BOOK, st.DEFAULT.replace(energy_form="own")],

@@ -27,7 +27,7 @@ def test_constant_h_file_is_the_sweeps_configuration():
 
     name = "quintic, h 0.0075, dt 0.0025, fixed ends, native"
     cfg = scenefile.load(SCENES / "liu_liu_constant_h.toml")[0]
-    assert cfg == bench._shock_tube_config(bench.CONFIGS[name], 1)
+    assert cfg == bench.shock_tube_config(name, 1)
 
 
 @pytest.mark.parametrize(
