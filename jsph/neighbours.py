@@ -64,11 +64,11 @@ class SortedNeighbours:
     ``cutoff`` is one radius for all, or one per particle, c_a: a and b are neighbours when
     |x_a - x_b| < (c_a + c_b) / 2, so with c_a = support x h_a the list holds exactly the
     pairs inside the pair-mean kernel's support.  Each row's candidates are the sorted run
-    within (c_a + max c) / 2 of it; K slots hold a run, and a longer run is an overflow.
-    With ``pairs="max"`` they are neighbours when |x_a - x_b| < max(c_a, c_b), the pairs
-    inside either one's own kernel (grad-h); a row's run then reaches from the first point
-    whose cut-off (or a's) covers a to the last, found by a running max of x_b + c_b and a
-    running min of x_b - c_b, so only the rows near a wide neighbour get a long run.
+    from its first partner to its last, found by a running max of x_b + c_b / 2 and a
+    running min of x_b - c_b / 2, so only the rows near a wide neighbour get a long run; K
+    slots hold a run, and a longer run is an overflow.  With ``pairs="max"`` they are
+    neighbours when |x_a - x_b| < max(c_a, c_b), the pairs inside either one's own kernel
+    (grad-h); the run is found alike, with x_b +- c_b and a's own reach c_a.
     The order of the last build is kept and reused while it still sorts the points (in 1D
     particles keep their order, so the sort is skipped on almost every step).
 
@@ -90,8 +90,12 @@ class SortedNeighbours:
     def _window(self, xs, cs, xp):
         """Each sorted point's run of candidates [lo, hi) (``xp``: numpy or jax.numpy)."""
         if self.pairs == "mean":
-            reach = 0.5 * (cs + cs.max())  # no partner of a lies beyond (c_a + max c) / 2
-            return xp.searchsorted(xs, xs - reach, "left"), xp.searchsorted(xs, xs + reach, "right")
+            # b < a is a partner iff x_b + c_b / 2 > x_a - c_a / 2; b > a, mirrored
+            half = 0.5 * cs
+            reach_in = xp.maximum.accumulate(xs + half)
+            reach_out = xp.minimum.accumulate((xs - half)[::-1])[::-1]
+            lo = xp.searchsorted(reach_in, xs - half, "left")
+            return lo, xp.searchsorted(reach_out, xs + half, "right")
         # b < a is a partner iff x_b > x_a - c_a or x_b + c_b > x_a; b > a, mirrored
         reach_in = xp.maximum.accumulate(xs + cs)
         reach_out = xp.minimum.accumulate((xs - cs)[::-1])[::-1]

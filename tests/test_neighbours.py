@@ -63,6 +63,14 @@ def test_sorted_1d_per_particle_cutoff_is_the_pair_mean():
     assert not bool(nbrs.did_buffer_overflow)
     want = _mean_cutoff_pairs(x, c)
     assert nb.pairs_of(nbrs.idx) == want
+    # a row's run reaches from its first partner to its last (sorted), no further
+    rank = np.argsort(np.argsort(x[:, 0]))
+    span = {}
+    for a, b in want:
+        lo, hi = span.get(a, (rank[a], rank[a]))
+        span[a] = (min(lo, rank[b]), max(hi, rank[b]))
+    longest = max(hi - lo + 1 for lo, hi in span.values())
+    assert nbrs.idx.shape[1] == int(np.ceil(longest * search.capacity_multiplier))
     # fewer slots than one radius (the largest) for all: the dense side lists its own few
     wide = search.allocate(jnp.asarray(x), float(c.max()))
     assert nbrs.idx.shape[1] < wide.idx.shape[1]
