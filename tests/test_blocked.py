@@ -52,9 +52,11 @@ def test_blocked_shock_tube_matches_whole_arrays(changes):
     a = integrate.run(whole, p, params, t_end=cfg.t_end)
     b = integrate.run(parts, p, params, t_end=cfg.t_end)
     assert a.steps == b.steps >= 4
+    # atol 1e-13 of these O(1) fields: XLA fuses the two paths' sums differently, and the
+    # velocities ahead of the waves are round-off (1e-14) that parts by 1.3e-14 (switch)
     for k in ("x", "v", "e", "rho"):
         np.testing.assert_allclose(
-            getattr(b.particles, k), getattr(a.particles, k), rtol=1e-12, atol=1e-14
+            getattr(b.particles, k), getattr(a.particles, k), rtol=1e-12, atol=1e-13
         )
 
 
