@@ -576,9 +576,12 @@ def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa,
     kern, dim = scene.kernel, scene.dim
     evolves = _evolves(scene, p)
 
+    def with_rows(h_rows):  # the rows' h in front of the columns' (ghosts, walls) kept
+        return jnp.concatenate([h_rows, hc[nr:]])
+
     def sums(h_rows):
-        hk = jnp.concatenate([h_rows, hc[nr:]])
-        return native.density_own(xa, hk, m_cols, idx, kernel=kern, dim=dim, include=include)
+        return native.density_own(xa, with_rows(h_rows), m_cols, idx, kernel=kern, dim=dim,
+                                  include=include)  # fmt: skip
 
     hr, rho_r, omega_r = physics.solve_h(sums, hc[:nr], m_cols[:nr], dim, scene.eta,
                                          solve=p.mobile[:nr], h_max=scene.h_max,
@@ -588,7 +591,7 @@ def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa,
     h = jnp.where(p.mobile, _pad(hr, n), h)
     pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
     acc, mu_max, s_e = native.momentum_gradh(
-        xa, va, jnp.concatenate([hr, hc[nr:]]), m_cols, pc / (cols(omega) * rc**2), rc,
+        xa, va, with_rows(hr), m_cols, pc / (cols(omega) * rc**2), rc,
         cols(c), hc, idx, alpha=params.alpha, beta=params.beta, eps=params.eps, kernel=kern,
         dim=dim, viscous=scene.viscosity, include=include,
     )  # fmt: skip
