@@ -293,7 +293,9 @@ def fit(
             return optax.apply_updates(th, upd), state, v, g
 
     theta = from_params(alpha, beta).astype(rollout.particles.x.dtype)
-    state = opt.init(theta)
+    # optax's L-BFGS starts with weakly typed scalars that its first update makes strong:
+    # without this, the jitted step would compile twice (38 s each for the book's tube)
+    state = jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.result_type(x)), opt.init(theta))
     history = []
     for it in range(iterations):
         sp = jax.nn.softplus(theta)
@@ -317,7 +319,10 @@ def fit(
             progress(it + 1, iterations, float(loss))
     sp = jax.nn.softplus(theta)
     final = {"alpha": float(sp[0]), "beta": float(sp[1])}
-    final_loss, g = jax.jit(jax.value_and_grad(f))(theta)
+    if optimizer == "lbfgs":  # its line search kept the loss and gradient at theta
+        final_loss, g = (optax.tree_utils.tree_get(state, k) for k in ("value", "grad"))
+    else:  # one more step, its update dropped: the loss and gradient at theta, no compile
+        _, _, final_loss, g = step(theta, state)
     history.append(
         {
             "iteration": iterations,

@@ -36,9 +36,8 @@ def test_gradient_matches_central_differences(book):
 def test_gradient_finite_with_cfl_steps():
     """The default scheme's CFL step depends on alpha, beta; the gradient still exists."""
     r = cal.prepare(st.DEFAULT.replace(t_end=0.02))
-    g = jax.jit(jax.grad(r.loss))(r.base)
-    assert np.isfinite(float(g.alpha)) and np.isfinite(float(g.beta))
-    assert cal.grad_check(r, [(1.0, 1.0)], eps=1e-6)["max_rel_err"] <= 1e-5
+    g = cal.grad_check(r, [(1.0, 1.0)], eps=1e-6)
+    assert np.all(np.isfinite(g["points"][0]["grad"])) and g["max_rel_err"] <= 1e-5
 
 
 def test_fit_lowers_the_loss_and_keeps_params_positive(book):
@@ -47,6 +46,16 @@ def test_fit_lowers_the_loss_and_keeps_params_positive(book):
     hist = res["history"]
     assert res["loss"] < hist[0]["loss"]
     assert all(h["alpha"] >= 0 and h["beta"] >= 0 for h in hist)
+
+
+def test_lbfgs_fit_reports_the_loss_at_its_final_parameters(book):
+    """The final loss and gradient come from L-BFGS's state (no extra compile): they are
+    those of a fresh evaluation at the parameters the fit returns."""
+    res = cal.fit(book, alpha=1.0, beta=1.0, iterations=2)
+    p = res["params"]
+    loss = jax.jit(book.loss)(book.base._replace(alpha=p["alpha"], beta=p["beta"]))
+    assert res["loss"] == pytest.approx(float(loss), rel=1e-9)
+    assert res["loss"] < res["history"][0]["loss"] and res["grad_norm"] > 0
 
 
 def test_softplus_round_trip():
