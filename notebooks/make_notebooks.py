@@ -180,7 +180,7 @@ PIPE = [
         "along a pipe of length 1.2 (z from -0.6 to 0.6), FCC lattices with the 4:1 number "
         "density across the diaphragm, and a wall. The paper's wall particles smeared the "
         "shock; here ghost (mirror) walls are the default. The small size (scale 0.1, about "
-        "5 000 moving particles, to t = 0.1) runs in about two minutes; `JSPH_NB_FULL=1` runs "
+        "5 000 moving particles, to t = 0.1) runs in about a minute; `JSPH_NB_FULL=1` runs "
         "scale 0.2 to t = 0.2.",
     ),
     ("code", SETUP),
@@ -188,10 +188,12 @@ PIPE = [
         "code",
         """from jsph.scenes import pipe_shock_tube as pst
 from jsph import plot
-cfg = pst.PipeShockTube(boundary="ghost", scale=0.2 if FULL else 0.1, t_end=0.2 if FULL else 0.1)
+# native: jsph's compiled neighbour search and pair sums (the same equations as XLA's)
+cfg = pst.PipeShockTube(boundary="ghost", scale=0.2 if FULL else 0.1, t_end=0.2 if FULL else 0.1,
+                        native=True)
 res = pst.run(cfg)
 print(f"{res['n_mobile']} moving fluid particles, {res['steps']} steps, "
-      f"{res['s_per_step']:.3f} s/step, leaked {res['leaked']}")
+      f"{res['s_per_step']:.3f} s/step, leaked {res['leaked']}, compiled sums {res['native_sums']}")
 print("field  L1 core  L1 all  L1 1D (same axial resolution)")
 for k in ("rho", "v", "p", "e"):
     print(f"{k:5s}  {res['l1_core'][k]:.4f}  {res['l1_all'][k]:.4f}  {res['l1_1d'][k]:.4f}")

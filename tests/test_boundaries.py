@@ -166,13 +166,15 @@ def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
 
 @pytest.mark.slow
 def test_reduced_pipe_shock_tube_captures_the_shock():
-    """The pipe at a fifth of the default size (about 10 000 fluid particles), ghost walls.
+    """The pipe at a fifth of the default size (about 10 000 fluid particles), ghost walls,
+    with the compiled search and sums (test_native holds them to the XLA path's; this run
+    took 54 s with them, 378 s without in a one-process suite).
 
     Measured: core L1 / 1D L1 at the same axial resolution 1.38, 0.63, 1.47, 0.70 (rho, v, p,
     e); velocity plateau 2.2 % from u*.
     """
-    res = pst.run(pst.PipeShockTube(boundary="ghost", scale=0.2))
-    assert res["leaked"] == 0
+    res = pst.run(pst.PipeShockTube(boundary="ghost", scale=0.2, native=True))
+    assert res["leaked"] == 0 and res["native_sums"]
     for k in ("rho", "v", "p", "e"):
         assert res["l1_core"][k] <= 1.5 * res["l1_1d"][k], k
         assert res["l1_core"][k] < 0.03, k
