@@ -3,7 +3,7 @@
 Sedov: the mean |R_SPH / R - 1| over the frames in the second half of the run, R_SPH the
 density peak of the angle-averaged profile.  Woodward-Colella: L1 of rho, v, p, e at
 t = 0.038 against the stored 3200-particle reference
-(``experiments/results/woodward_colella_ref.csv``, made by ``--reference``).  Each run
+(``jsph/data/woodward_colella_ref.csv``, made by ``--reference``).  Each run
 records completed?, min rho, min e, leaked, steps and wall time; the table goes to
 ``experiments/results/blasts.{csv,md}`` (rewritten after every row) and the figures to
 ``experiments/results/blasts/``.

@@ -4,7 +4,7 @@ Gas at rest (rho = 1, gamma = 1.4) fills [0, 1] with p = 1000 on x < 0.1, p = 0.
 middle and p = 100 on x > 0.9; ghost walls at x = 0 and x = 1 reflect it.  Two blast waves
 run inwards, reflect and collide; at t = 0.038 a narrow density peak near x = 0.78 remains.
 There is no exact solution: the reference is a converged run of jsph's own at high
-resolution (``make_reference``, stored as a CSV under ``experiments/results``), and
+resolution (``make_reference``, shipped as ``jsph/data/woodward_colella_ref.csv``), and
 ``l1_errors`` interpolates it at the particles.
 
 The smoothing length is adaptive (h = eta m / rho) and capped at ``h_cap`` spacings, so the
@@ -34,7 +34,8 @@ from .shock_tube import FIELDS
 
 __all__ = ["BlastWaves", "build", "run", "l1_errors", "read_reference", "write_reference"]
 
-REFERENCE = Path(__file__).resolve().parents[2] / "experiments/results/woodward_colella_ref.csv"
+# shipped with the package (jsph/data), so an installed jsph finds it
+REFERENCE = Path(__file__).resolve().parents[1] / "data" / "woodward_colella_ref.csv"
 
 
 @dataclass(frozen=True)
