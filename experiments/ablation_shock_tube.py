@@ -18,7 +18,9 @@ jax.config.update("jax_enable_x64", True)
 
 from jsph.scenes import shock_tube as st  # noqa: E402
 
-B, D = st.BOOK, st.DEFAULT
+# XLA's path throughout, as measured; D is the adaptive-h preset (the default before the
+# centred layout and CFL 0.5, the last row)
+B, D = st.BOOK.replace(native=False), st.ADAPTIVE.replace(native=False)
 CASES = [
     ("book (cubic, h = 0.015, dt = 0.005, free ends)", B),
     ("book + CFL time step", B.replace(dt=None)),
@@ -32,9 +34,10 @@ CASES = [
         "  ... with Wendland C2, eta = 1.3",
         B.replace(ends="fixed", h=None, eta=1.3, dt=None, kernel="wendland"),
     ),
-    ("  ... with quintic, eta = 1.0 = jsph default", D),
+    ("  ... with quintic, eta = 1.0 (--preset adaptive)", D),
     ("default + artificial conductivity", D.replace(conductivity=True)),
     ("default, alpha = 0.5", D.replace(alpha=0.5)),
+    ("+ centred layout, CFL 0.5 = jsph default (XLA's path)", st.DEFAULT.replace(native=False)),
 ]
 
 

@@ -30,7 +30,7 @@ from jsph.scenes import shock_tube as st  # noqa: E402
 
 
 def measure(resolution: int, steps: int, dtype: str) -> dict:
-    cfg = st.DEFAULT.replace(resolution=resolution, t_end=100.0, dtype=dtype)
+    cfg = st.ADAPTIVE.replace(resolution=resolution, t_end=100.0, dtype=dtype, native=False)
     scene, p, params = st.build(cfg)
     search = SortedNeighbours()
     carry = integrate.initial_carry(scene, search, p, params, cfg.t_end)

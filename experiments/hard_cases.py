@@ -39,7 +39,7 @@ PROBLEMS = ("toro1", "toro2", "toro3", "toro4", "toro5", "noh", "leblanc")
 
 
 def case(name: str, res: int, scheme: dict) -> st.ShockTube:
-    cfg = st.problem(name, **scheme)
+    cfg = st.problem(name, st.ADAPTIVE.replace(native=False), **scheme)  # as measured
     if cfg.n_left is not None:  # explicit counts (LeBlanc): scale them
         cfg = cfg.replace(n_left=cfg.n_left * res, n_right=cfg.n_right * res)
     else:

@@ -1,7 +1,8 @@
 """The benchmark: speed against error, throughput and scaling, and the flop floor.
 
-``jsph bench`` (or ``python experiments/bench.py``) runs four parts and writes tables and
-figures under ``--out`` (default ``experiments/results/bench``):
+``jsph bench`` (or ``bench.run`` from Python) runs four parts and writes tables and
+figures under ``--out`` (default ``results/bench`` in the working directory; the tables
+that ``docs/`` shows were written with ``--out experiments/results/bench``):
 
 * accuracy against cost on the Liu & Liu shock tube (``accuracy``): for each scheme
   configuration of ``CONFIGS`` and particle counts 400 x 2^k, L1 of rho, v, p, e on
@@ -32,7 +33,19 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["CONFIGS", "PEAK_FLOPS", "accuracy", "throughput", "scaling", "first_result", "run"]
+# where a plain `jsph bench` writes: an untracked folder, never the shipped results
+DEFAULT_OUT = "results/bench"
+
+__all__ = [
+    "DEFAULT_OUT",
+    "CONFIGS",
+    "PEAK_FLOPS",
+    "accuracy",
+    "throughput",
+    "scaling",
+    "first_result",
+    "run",
+]
 
 # constant h = the right side's spacing (4 dx on the left), a fixed dt at 0.87 of the
 # initial stability limit as the book's 0.005 is; both shrink with dx
@@ -45,7 +58,7 @@ _QUINTIC_CONSTANT_H = {
     "native": True,
 }
 
-# name -> changes to the Liu & Liu shock tube: to ``shock_tube.DEFAULT``, or with "book" to
+# name -> changes to the Liu & Liu shock tube: to ``shock_tube.ADAPTIVE``, or with "book" to
 # ``shock_tube.BOOK``, whose constant h and fixed dt (given at resolution 1) shrink with dx
 CONFIGS: dict[str, dict] = {
     "book (cubic, h 1.5 dx, dt fixed)": {"book": True},
@@ -93,7 +106,7 @@ FIELDS = ("rho", "v", "p", "e")  # shock_tube.FIELDS, here so that importing ben
 
 def shock_tube_config(config: str | dict, resolution: int = 1):
     """The shock tube of a sweep configuration (a name of ``CONFIGS``, or its changes) at
-    ``resolution`` (400 x resolution particles): ``shock_tube.DEFAULT`` with the changes,
+    ``resolution`` (400 x resolution particles): ``shock_tube.ADAPTIVE`` with the changes,
     or with "book" ``shock_tube.BOOK``, whose h and dt are then divided by the resolution."""
     from .scenes import shock_tube as st
 
@@ -101,12 +114,12 @@ def shock_tube_config(config: str | dict, resolution: int = 1):
         if config not in CONFIGS:
             raise ValueError(f"no sweep configuration {config!r}; they are {list(CONFIGS)}")
         config = CONFIGS[config]
-    changes = dict(config)
+    changes = {"native": False, **config}  # XLA's path unless the configuration says native
     if changes.pop("book", False):  # constant h and fixed dt, scaled with the spacing
         base = st.BOOK.replace(**changes)
         return base.replace(resolution=resolution, h=base.h / resolution,
                             dt=base.dt / resolution)  # fmt: skip
-    return st.DEFAULT.replace(resolution=resolution, **changes)
+    return st.ADAPTIVE.replace(resolution=resolution, **changes)
 
 
 def accuracy(configs=None, ks=range(8), *, out=None, log=print, budget_s=None,
@@ -298,12 +311,12 @@ def _pulse_box(dim: int, n_side: int, dtype: str, native: bool = False):
 
 
 def _tube(n: int, dtype: str, native: bool = False):
-    """The 1D Liu & Liu tube (default scheme) with about n moving particles."""
+    """The 1D Liu & Liu tube (``shock_tube.ADAPTIVE``) with about n moving particles."""
     from . import integrate
     from .scenes import shock_tube as st
 
     res = max(1, round(n / 400))
-    cfg = st.DEFAULT.replace(resolution=res, dtype=dtype, native=native)
+    cfg = st.ADAPTIVE.replace(resolution=res, dtype=dtype, native=native)
     scene, p, params = st.build(cfg)
     return scene, p, params, integrate.nb.SortedNeighbours()
 
@@ -600,7 +613,7 @@ def run(*, quick: bool = False, out=None, log=print, parts=("first", "throughput
     """
     if "accuracy" in parts and configs:
         _known_configs(configs)  # refused before the other parts run
-    out = Path(out) if out is not None else Path("experiments/results/bench")
+    out = Path(out) if out is not None else Path(DEFAULT_OUT)
     t0 = time.perf_counter()
     summary: dict = {"quick": quick, "out": str(out)}
     if "first" in parts:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -74,8 +76,53 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--float32", action="store_true", help="single precision (default float64)")
 
 
+BACKENDS = {"auto": None, "xla": False, "native": True}  # --backend -> the configs' native
+
+
+def _add_restart_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--restart",
+        metavar="FILE",
+        help="continue from the last frame of FILE (its configuration; options given "
+        "override it, e.g. --t-end); frames are appended to FILE unless --out names "
+        "another folder",
+    )
+
+
+def _add_backend_option(p: argparse.ArgumentParser, limits: str) -> None:
+    p.add_argument(
+        "--backend",
+        choices=tuple(BACKENDS),
+        help="auto (the default): jsph's compiled C++ pair sums where they cover the scheme "
+        "and g++ builds them (on first use), XLA's path otherwise; xla; native (refuses "
+        f"what it does not cover: {limits})",
+    )
+    p.add_argument(
+        "--native",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="--native is --backend native, --no-native is --backend xla",
+    )
+
+
+def _backend(args: argparse.Namespace) -> dict:
+    """{"native": True/False/None} from --backend or --native, {} when neither is given."""
+    backend, flag = getattr(args, "backend", None), getattr(args, "native", None)
+    if backend is not None and flag is not None:
+        raise CliError("give --backend or --[no-]native, not both")
+    if backend is not None:
+        return {"native": BACKENDS[backend]}
+    return {} if flag is None else {"native": flag}
+
+
 def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--book", action="store_true", help="the book's numerical options exactly")
+    p.add_argument(
+        "--preset",
+        choices=("default", "book", "adaptive"),
+        help="a named scheme: default (centred layout, CFL 0.5), book (= --book), adaptive "
+        "(the book's layout, CFL 0.3)",
+    )
     p.add_argument(
         "--problem",
         metavar="NAME",
@@ -118,13 +165,7 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
         help="eq. (8) as written, or with the particle's own pressure only",
     )
     p.add_argument("--layout", choices=("book", "centred"), help="initial particle layout")
-    p.add_argument(
-        "--native",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="pair sums in jsph's compiled C++ passes (about 2x faster; built with g++ on "
-        "first use; not with the switch, grad-h, continuity density or conductivity)",
-    )
+    _add_backend_option(p, "not with the switch, continuity density or conductivity")
     p.add_argument("--window", type=_floats(2), metavar="A,B", help="L1 window (-0.4,0.4)")
     _add_run_options(p)
 
@@ -137,7 +178,10 @@ def shock_tube_config(args: argparse.Namespace, base=None):
     if base is not None:
         cfg = base
     else:
-        cfg = st.BOOK if args.book else st.DEFAULT
+        preset = getattr(args, "preset", None)
+        if preset is not None and args.book and preset != "book":
+            raise CliError(f"--book and --preset {preset} name two schemes: give one")
+        cfg = st.BOOK if args.book else st.PRESETS[preset or "default"]
         if getattr(args, "problem", None):
             cfg = st.problem(args.problem, cfg)
     changes = {}
@@ -164,11 +208,11 @@ def shock_tube_config(args: argparse.Namespace, base=None):
         "energy_form",
         "layout",
         "window",
-        "native",
     ):
         val = getattr(args, name, None)
         if val is not None:
             changes[name] = val
+    changes.update(_backend(args))
     if args.dt is not None:
         changes["dt"] = None if args.dt == "cfl" else args.dt
     if args.h is not None:
@@ -213,7 +257,7 @@ def _restart_state(path: str) -> dict:
     except OSError as err:
         raise CliError(f"--restart: {path!r} is not a readable HDF5 frames file ({err})") from None
     if state["config"] is None:
-        raise CliError(f"--restart: {path!r} holds no shock-tube configuration")
+        raise CliError(f"--restart: {path!r} holds no run configuration")
     return state
 
 
@@ -254,9 +298,10 @@ def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
         and tuple(cfg.window) == (-0.4, 0.4)
     )
     out = sys.stdout
-    scheme = "book" if cfg == st.BOOK else "jsph default" if cfg == st.DEFAULT else "custom"
+    names = {v: k for k, v in st.PRESETS.items()}
+    scheme = names.get(cfg, "custom")
     print(
-        f"shock tube ({scheme} scheme): {res['n_particles']} particles"
+        f"shock tube ({scheme} scheme, {res['backend']} backend): {res['n_particles']} particles"
         f" (+{res['n_boundary']} fixed), {res['steps']} steps to t = {res['t_end']:.4g};"
         f" compile {res['compile_s']:.2f} s, run {res['wall_s']:.3f} s",
         file=out,
@@ -270,6 +315,7 @@ def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
         keys = (
             "n_particles",
             "n_boundary",
+            "backend",
             "steps",
             "t_end",
             "dt_min",
@@ -424,6 +470,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg, output = load(args.file)
     from .scenes import dam_break, tank
 
+    if args.float32:  # the flag overrides the file's dtype
+        cfg = dataclasses.replace(cfg, dtype="float32")
     if isinstance(cfg, (tank.Tank, dam_break.DamBreak)):
         args.out = args.out or output.get("out")
         run = cmd_hydrostatic if isinstance(cfg, tank.Tank) else cmd_dam_break
@@ -431,9 +479,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     ns = build_parser().parse_args(["shock-tube"])
     ns.out = args.out or output.get("out")
     ns.json, ns.quiet, ns.float32 = args.json, args.quiet, cfg.dtype == "float32"
+    ns.preset = None
     ns.animate = args.animate
     ns.book = False
     return cmd_shock_tube(ns, cfg=cfg)
+
+
+# pipe-shock-tube options that set a PipeShockTube field of the same name
+PIPE_OPTIONS = ("boundary", "scale", "radius", "kernel", "eta", "cfl", "alpha", "beta", "wall_d",
+                "t_end")  # fmt: skip
 
 
 def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
@@ -442,27 +496,29 @@ def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", not args.float32)
     from .scenes import pipe_shock_tube as pst
 
-    cfg = pst.PipeShockTube(
-        boundary=args.boundary,
-        scale=args.scale,
-        radius=args.radius,
-        alpha=args.alpha,
-        beta=args.beta,
-        wall_d=args.wall_d,
-        t_end=args.t_end,
-        dtype="float32" if args.float32 else "float64",
-        native=args.native,
-    )
+    restart, base = None, pst.PipeShockTube()
+    if args.restart:
+        restart = _restart_state(args.restart)
+        base = pst.from_dict(restart["config"])
+        args.out = args.out or str(Path(args.restart).parent)
+    changes = {k: getattr(args, k) for k in PIPE_OPTIONS if getattr(args, k) is not None}
+    changes.update(_backend(args))
+    if args.float32 or restart is None:
+        changes["dtype"] = "float32" if args.float32 else "float64"
+    cfg = base.replace(**changes)
+    jax.config.update("jax_enable_x64", cfg.dtype == "float64")
     cfg.validate()
+    if args.frames < 2:
+        raise CliError(f"--frames must be >= 2, got {args.frames}")
     bar = Progress(not args.quiet, f"pipe-shock-tube ({cfg.boundary})")
     try:
-        if args.frames < 2:
-            raise CliError(f"--frames must be >= 2, got {args.frames}")
-        res = pst.run(cfg, out=args.out, progress=bar, with_1d=not args.no_1d, frames=args.frames)
+        res = pst.run(cfg, out=args.out, progress=bar, with_1d=not args.no_1d, frames=args.frames,
+                      restart=restart)  # fmt: skip
     finally:
         bar.close()
     print(
-        f"3D pipe shock tube, boundary {cfg.boundary}: {res['n_particles']} fluid particles "
+        f"3D pipe shock tube, boundary {cfg.boundary}, {res['backend']} backend: "
+        f"{res['n_particles']} fluid particles "
         f"({res['n_mobile']} moving), {res['n_boundary']} wall particles, "
         f"{res['n_ghost_slots']} ghost slots; {res['steps']} steps to t = {res['t_end']:.4g}; "
         f"compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s "
@@ -759,7 +815,7 @@ def cmd_channel(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
-    out = args.out or "experiments/results/bench" + ("_quick" if args.quick else "")
+    out = args.out or bench.DEFAULT_OUT + ("_quick" if args.quick else "")
     parts = (
         tuple(args.parts.split(","))
         if args.parts
@@ -798,30 +854,24 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("shock-tube", help="the 1D shock tube against the exact solution")
     _add_shock_tube_options(p)
     p.add_argument("--animate", action="store_true", help="with --out, also write a GIF")
-    p.add_argument(
-        "--restart",
-        metavar="FILE",
-        help="continue from the last frame of FILE (its configuration; options given "
-        "override it, e.g. --t-end); frames are appended to FILE unless --out names "
-        "another folder",
-    )
+    _add_restart_option(p)
     p.set_defaults(func=cmd_shock_tube)
     p = sub.add_parser("pipe-shock-tube", help="the 3D shock tube in a pipe with walls")
-    p.add_argument("--boundary", default="ghost", help="ghost, dynamic, lj, lj+ghost, lj+dynamic")
-    p.add_argument("--scale", type=float, default=1.0, help="particle-count multiplier")
-    p.add_argument("--radius", type=float, default=0.02, help="pipe radius R")
-    p.add_argument("--alpha", type=float, default=1.0)
-    p.add_argument("--beta", type=float, default=1.0)
-    p.add_argument("--wall-d", type=float, default=1.0, help="eq. (12) strength D")
-    p.add_argument("--t-end", type=float, default=0.2)
+    p.add_argument("--boundary", help="ghost (default), dynamic, lj, lj+ghost, lj+dynamic")
+    p.add_argument("--scale", type=float, help="particle-count multiplier (1: 50 000 moving)")
+    p.add_argument("--radius", type=float, help="pipe radius R (0.02)")
+    p.add_argument("--kernel", choices=("cubic", "quintic", "wendland", "gaussian"),
+                   help="smoothing kernel (cubic)")  # fmt: skip
+    p.add_argument("--eta", type=float, help="h = eta (m / rho)^(1/3) (1.2)")
+    p.add_argument("--cfl", type=float, help="Courant number of the CFL rule (0.3)")
+    p.add_argument("--alpha", type=float, help="artificial viscosity alpha (1)")
+    p.add_argument("--beta", type=float, help="artificial viscosity beta (1)")
+    p.add_argument("--wall-d", type=float, help="eq. (12) strength D (1)")
+    p.add_argument("--t-end", type=float, help="end time (0.2)")
     p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
-    p.add_argument(
-        "--native",
-        action="store_true",
-        help="jsph's compiled neighbour search (a rebuild about 15x faster), and "
-        "with ghost walls the compiled pair sums (built with g++ on first use)",
-    )
+    _add_restart_option(p)
+    _add_backend_option(p, "compiled search always; compiled sums with ghost walls only")
     _add_run_options(p)
     p.set_defaults(func=cmd_pipe_shock_tube)
     p = sub.add_parser("sedov", help="the Sedov-Taylor point blast (2D/3D) against R(t)")
@@ -881,7 +931,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
     p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
     p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")
-    p.add_argument("--out", metavar="DIR", help="tables and figures (experiments/results/bench)")
+    p.add_argument("--out", metavar="DIR", help="tables and figures (default results/bench)")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     p.add_argument("--quiet", action="store_true", help="no per-run lines")
     p.add_argument("--config", action="append", metavar="NAME",
@@ -928,9 +978,25 @@ def enable_compilation_cache() -> str | None:
     return path
 
 
+_NEGATIVE = re.compile(r"^-(\d|\.\d)[\d.,eE+-]*$")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--left -1,0,1`` as ``--left=-1,0,1``: argparse takes a value that starts with ``-``
+    for an option unless it is one plain number, so a negative list would be refused."""
+    out: list[str] = []
+    for tok in argv:
+        prev = out[-1] if out else ""
+        if _NEGATIVE.match(tok) and prev.startswith("--") and "=" not in prev:
+            out[-1] = f"{prev}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
     enable_compilation_cache()
     from .exact import RiemannError
     from .integrate import SimulationError

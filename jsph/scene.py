@@ -142,6 +142,15 @@ class Scene:
 
     def _check_native(self):
         """native=True covers the plain gas or water scheme: name what it does not cover."""
+        bad = self.native_gaps()
+        if bad:
+            raise ValueError(
+                f"native=True does not cover {', '.join(bad)}: set native=False for this scene"
+            )
+
+    def native_gaps(self) -> list[str]:
+        """The terms of this scene that the compiled pair sums do not cover (none: they
+        can run it)."""
         from .native import KERNELS
 
         w = self.walls
@@ -160,8 +169,4 @@ class Scene:
             "damping": self.damping is not None,
             "wall particles (lj or dynamic walls)": w is not None and (w.lj or w.dynamic),
         }
-        bad = [name for name, on in unsupported.items() if on]
-        if bad:
-            raise ValueError(
-                f"native=True does not cover {', '.join(bad)}: set native=False for this scene"
-            )
+        return [name for name, on in unsupported.items() if on]

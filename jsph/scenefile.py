@@ -1,8 +1,8 @@
 """Scene files: a small TOML file describing a run, for ``jsph run FILE``.
 
     scene = "shock-tube"          # which scene: shock-tube, hydrostatic or dam-break
-    base = "default"              # shock-tube only: "default" or "book", the scheme the
-                                  # keys below modify
+    base = "default"              # shock-tube only: "default", "book" or "adaptive", the
+                                  # scheme that the keys below modify
     left = [1.0, 0.0, 1.0]        # any field of the scene's configuration (ShockTube,
     t_end = 0.2                   # tank.Tank or dam_break.DamBreak)
     [output]                      # optional
@@ -24,7 +24,7 @@ __all__ = ["SceneFileError", "load"]
 
 CONFIGS = {"shock-tube": st.ShockTube, "hydrostatic": tank.Tank, "dam-break": dam_break.DamBreak}
 SCENES = tuple(CONFIGS)
-BASES = {"default": st.DEFAULT, "book": st.BOOK}
+BASES = st.PRESETS
 
 
 class SceneFileError(ValueError):
@@ -86,6 +86,10 @@ def load(path) -> tuple:
     output = data.pop("output", {})
     if not isinstance(output, dict) or set(output) - {"out"}:
         raise SceneFileError(f"{path}: table [output] takes only the key 'out'")
+    if "out" in output and not (isinstance(output["out"], str) and output["out"]):
+        raise SceneFileError(
+            f"{path}: key 'out' of [output] must be a folder name (a string), got {output['out']!r}"
+        )
     cls = CONFIGS[scene]
     hints = {f.name: str(f.type) for f in dataclasses.fields(cls)}
     changes = {}

@@ -159,3 +159,62 @@ def test_compilation_cache_serves_a_second_process(tmp_path):
     assert any((tmp_path / "xla").iterdir())
     assert runs[1]["compile_s"] < 0.5 * runs[0]["compile_s"]
     assert runs[1]["l1"] == runs[0]["l1"]
+
+
+def test_negative_numbers_in_the_space_form():
+    argv = ["shock-tube", "--left", "1,-2,0.4", "--window", "-0.3,0.5", "--gamma", "1.4"]
+    cfg = cli.shock_tube_config(cli.build_parser().parse_args(cli.join_negative_values(argv)))
+    assert cfg.left == (1.0, -2.0, 0.4) and cfg.window == (-0.3, 0.5) and cfg.gamma == 1.4
+    assert cli.join_negative_values(["--t-end", "0.1", "--json"]) == ["--t-end", "0.1", "--json"]
+
+
+def test_presets_and_backends_from_the_command_line():
+    from jsph.scenes import shock_tube as st
+
+    def cfg(*argv):
+        return cli.shock_tube_config(cli.build_parser().parse_args(["shock-tube", *argv]))
+
+    assert cfg("--preset", "adaptive") == st.ADAPTIVE and cfg("--preset", "book") == st.BOOK
+    assert cfg().native is None  # auto
+    assert cfg("--backend", "xla").native is False and cfg("--native").native is True
+    assert cfg("--backend", "native") == cfg("--native")
+    with pytest.raises(cli.CliError, match="not both"):
+        cfg("--backend", "xla", "--native")
+
+
+@pytest.mark.slow
+def test_pipe_restart_continues_the_uninterrupted_run(tmp_path, capsys):
+    """A pipe run restarted from a middle frame's state ends where the run did; --restart
+    takes the file's configuration and the options given (here --t-end), and appends."""
+    from jsph.scenes import pipe_shock_tube as pst
+
+    argv = ["pipe-shock-tube", "--scale", "0.08", "--no-1d", "--frames", "5", "--quiet"]
+    assert cli.main([*argv, "--t-end", "0.04", "--out", str(tmp_path)]) == 0
+    h5 = tmp_path / "pipe_shock_tube.h5"
+    full = io.read_frames(h5)
+    state = io.read_state(h5, frame=len(full["t"]) // 2)
+    assert 0 < float(state["t"]) < 0.04
+    part = pst.run(pst.from_dict(state["config"]), restart=state, with_1d=False)["final"]
+    for k in ("x", "v", "rho", "e"):
+        np.testing.assert_allclose(part[k], full[k][-1], rtol=1e-12, atol=1e-14)
+    capsys.readouterr()
+    assert cli.main(["pipe-shock-tube", "--restart", str(h5), "--t-end", "0.05", "--no-1d",
+                     "--quiet", "--json"]) == 0  # fmt: skip
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["config"]["scale"] == 0.08 and summary["t_end"] == pytest.approx(0.05)
+    t = io.read_frames(h5)["t"]
+    assert t[-1] == pytest.approx(0.05) and np.all(np.diff(t) > 0) and len(t) > len(full["t"])
+
+
+def test_scene_file_bad_output_and_float32(tmp_path, capsys):
+    from jsph import scenefile
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('scene = "shock-tube"\n[output]\nout = 3\n')
+    with pytest.raises(scenefile.SceneFileError, match="'out' of \\[output\\] must be a folder"):
+        scenefile.load(bad)
+    good = tmp_path / "sod.toml"
+    good.write_text('scene = "shock-tube"\nt_end = 0.01\n')
+    assert cli.main(["run", str(good), "--float32", "--json", "--quiet"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["config"]["dtype"] == "float32"

@@ -134,7 +134,8 @@ def test_grad_h_shock_tube_native_matches_jax():
     """The grad-h tube (Newton solve over the compiled own-h density, the compiled grad-h
     momentum and its energy through ``heating``): the JAX path's states and energy."""
     cfg = st.DEFAULT.replace(grad_h=True, t_end=0.03)
-    a, b = st.run(cfg), st.run(cfg.replace(native=True))
+    a, b = st.run(cfg.replace(native=False)), st.run(cfg.replace(native=True))
+    assert a["backend"] == "xla" and b["backend"] == "native"
     assert a["steps"] == b["steps"] > 5
     for k in ("x", "v", "rho", "e", "h"):
         np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=1e-10, atol=1e-12)
@@ -144,7 +145,7 @@ def test_grad_h_shock_tube_native_matches_jax():
 @pytest.mark.parametrize("cfg", [st.DEFAULT, st.BOOK, st.DEFAULT.replace(energy_form="own")],
                          ids=["default", "book", "own-energy"])  # fmt: skip
 def test_shock_tube_native_matches_jax(cfg):
-    a = st.run(cfg.replace(t_end=0.05))
+    a = st.run(cfg.replace(t_end=0.05, native=False))
     b = st.run(cfg.replace(t_end=0.05, native=True))
     assert a["steps"] == b["steps"] > 5
     for k in ("x", "v", "rho", "e"):
@@ -155,7 +156,7 @@ def test_float32_native_matches_jax():
     """(Also: a float32 run arrives at t_end; t + (t_end - t) once rounded back to t, 1e-9
     short of it, and the run stepped forever.)"""
     cfg = st.DEFAULT.replace(t_end=0.02, dtype="float32")
-    a, b = st.run(cfg), st.run(cfg.replace(native=True))
+    a, b = st.run(cfg.replace(native=False)), st.run(cfg.replace(native=True))
     assert a["steps"] == b["steps"]
     for k in ("rho", "e"):
         np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=2e-5)
@@ -205,6 +206,24 @@ def test_native_refuses_what_it_does_not_cover(changes, named):
     with pytest.raises(ValueError, match="native=True does not cover") as err:
         Scene(native=True, **changes)
     assert named in str(err.value)
+
+
+def test_auto_backend_takes_the_compiled_sums_where_they_cover_and_build(monkeypatch):
+    """native=None (every preset's): compiled where they cover the scheme, XLA's path for a
+    scheme they do not cover, and XLA's path everywhere when they cannot be built."""
+    from jsph.scenes import pipe_shock_tube as pst
+
+    assert st.build(st.DEFAULT)[0].native and st.build(st.BOOK)[0].native
+    assert not st.build(st.DEFAULT.replace(switch=True))[0].native
+    with pytest.raises(ValueError, match="native=True does not cover switch"):
+        st.build(st.DEFAULT.replace(switch=True, native=True))
+    monkeypatch.setitem(native._state, "ok", False)
+    monkeypatch.setitem(native._state, "why", "no C++ compiler 'g++' on PATH (set $CXX)")
+    assert not st.build(st.DEFAULT)[0].native
+    res = st.run(st.DEFAULT.replace(t_end=0.005))
+    assert res["backend"] == "xla" and res["steps"] > 3
+    scene, _, _, search = pst.build(pst.PipeShockTube(scale=0.08))
+    assert not scene.native and not search.native
 
 
 def test_a_missing_compiler_is_named_before_tracing(monkeypatch):

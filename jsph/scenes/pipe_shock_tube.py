@@ -32,7 +32,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .. import exact, integrate, kernels
+from .. import exact, integrate, kernels, native
 from .. import neighbours as nb
 from ..boundaries import FLUID, WALL, Pipe, Plane, Walls
 from ..eos import IdealGas
@@ -45,6 +45,7 @@ __all__ = [
     "BOUNDARIES",
     "build",
     "run",
+    "from_dict",
     "fcc",
     "reference_1d",
     "core_mask",
@@ -71,7 +72,8 @@ class PipeShockTube:
     native : jsph's compiled neighbour search (``GridNeighbours(native=True)``: the same
         lists, a rebuild about 15x faster), and with ghost walls alone the compiled pair
         sums too (``Scene.native``; wall particles' terms are not compiled, so with them
-        the sums stay XLA's; the result's ``native_sums`` says which).
+        the sums stay XLA's; the result's ``native_sums`` says which).  None (the
+        default): both wherever they build here (a C++ compiler present), XLA's otherwise.
     """
 
     boundary: str = "ghost"
@@ -94,7 +96,7 @@ class PipeShockTube:
     wall_r0: float = 1.0
     skin: float = 0.75
     dtype: str = "float64"
-    native: bool = False
+    native: bool | None = None
 
     def replace(self, **changes) -> PipeShockTube:
         return dataclasses.replace(self, **changes)
@@ -293,14 +295,17 @@ def build(cfg: PipeShockTube):
         dt=None,
         cfl=cfg.cfl,
         walls=walls,
-        native=cfg.native and not tr & {"lj", "dynamic"},
     )
+    # the compiled search wherever it builds (auto) or asked for; the compiled sums with
+    # it where they cover the scene (ghost walls: not wall particles' terms)
+    compiled = cfg.native if cfg.native is not None else native.available()
+    scene = dataclasses.replace(scene, native=compiled and not scene.native_gaps())
     once = scene.native  # the compiled sums evaluate each pair once (GridNeighbours.mirror)
     pad = R + 2 * search_reach + 2 * supp
     zpad = L + max(cap_l, cap_r) + 2 * search_reach
     search = nb.GridNeighbours(
         lo=(-pad, -pad, -zpad), hi=(pad, pad, zpad), r_cutoff=r_cut, skin=skin,
-        native=cfg.native, mirror=once,
+        native=compiled, mirror=once,
     )  # fmt: skip
 
     def c(v):
@@ -314,6 +319,11 @@ def build(cfg: PipeShockTube):
         wall_r0=c(cfg.wall_r0 * s_l),
     )
     return scene, particles, params, search
+
+
+def from_dict(config: dict) -> PipeShockTube:
+    """The ``PipeShockTube`` of a stored configuration (``dataclasses.asdict``, via JSON)."""
+    return st.from_dict(config, PipeShockTube)
 
 
 def core_mask(cfg: PipeShockTube, x) -> np.ndarray:
@@ -369,8 +379,13 @@ def run(
     frames: int = 11,
     chunk: int = 10,
     with_1d: bool = True,
+    restart: dict | None = None,
 ) -> dict:
     """Run the pipe shock tube and measure it (see the module docstring).
+
+    With ``out``, frames go to ``out/pipe_shock_tube.h5`` as they are taken, with the raw
+    state of each; ``restart`` (``io.read_state`` of such a file) continues that state to
+    ``cfg.t_end``, its frames appended to the same file when ``out`` is its folder.
 
     Returns a dict with ``n_particles``, ``n_boundary``, ``n_ghost_slots``, ``steps``,
     ``compile_s``, ``wall_s``, ``s_per_step``, ``particle_steps_per_s``, ``leaked``,
@@ -381,11 +396,18 @@ def run(
     cfg.validate()
     exact.star_state(cfg.left, cfg.right, cfg.gamma)
     scene, particles, params, search = build(cfg)
+    if restart is not None and len(restart["x"]) != particles.n:
+        raise ValueError(
+            f"the restart state has {len(restart['x'])} particles, the pipe {particles.n}"
+        )
     writer = None
     if out is not None:
         from .. import io, plot
 
-        writer = io.FrameWriter(Path(out) / "pipe_shock_tube.h5", config=dataclasses.asdict(cfg))
+        path = Path(out) / "pipe_shock_tube.h5"
+        same = restart is not None and Path(restart["path"]).resolve() == path.resolve()
+        config = dataclasses.asdict(cfg)
+        writer = io.FrameWriter(path, config=config, keep=restart["frame"] if same else None)
     try:
         res = integrate.run(
             scene,
@@ -397,7 +419,8 @@ def run(
             progress=progress,
             keep_frames=True,
             frame_dt=cfg.t_end / max(frames - 1, 1),
-            on_frame=(lambda fr, _: writer.append(fr)) if writer is not None else None,
+            on_frame=writer.append if writer is not None else None,
+            resume=restart,
         )
     except integrate.SimulationError as err:
         if writer is not None and err.frames:  # a picture of where it stood
@@ -430,6 +453,7 @@ def run(
         "rebuilds": res.rebuilds,
         "reallocations": res.reallocations,
         "dtype": cfg.dtype,
+        "backend": "native" if search.native else "xla",
         "native_search": search.native,
         "native_sums": scene.native,
         **errors(cfg, final),

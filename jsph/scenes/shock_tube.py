@@ -24,7 +24,10 @@ from ..state import Params, Particles
 __all__ = [
     "ShockTube",
     "BOOK",
+    "ADAPTIVE",
     "DEFAULT",
+    "PRESETS",
+    "uses_native",
     "build",
     "run",
     "PROBLEMS",
@@ -68,7 +71,11 @@ class ShockTube:
         centre of its cell: the gap is (dxl + dxr) / 2, no density hole at the diaphragm).
     t_end, window : the end time and the x-range over which L1 errors are measured.
     native : the density and momentum pair sums in jsph's compiled passes (``jsph.native``;
-        not with the switch, grad-h, continuity density or conductivity).
+        not with the switch, continuity density or conductivity): True asks for them (and
+        refuses a scheme they do not cover), False keeps XLA's path, None (the default)
+        takes them wherever they cover the scheme and build here (a C++ compiler present),
+        XLA's path otherwise; the two give the same results (to round-off) and the result's
+        ``backend`` says which ran.
     """
 
     left: tuple[float, float, float] = (1.0, 0.0, 1.0)
@@ -98,7 +105,7 @@ class ShockTube:
     energy_form: str = "symmetric"
     window: tuple[float, float] = (-0.4, 0.4)
     dtype: str = "float64"
-    native: bool = False
+    native: bool | None = None
 
     def replace(self, **changes) -> ShockTube:
         return dataclasses.replace(self, **changes)
@@ -223,21 +230,23 @@ def problem(name: str, scheme: ShockTube | None = None, **changes) -> ShockTube:
     return (scheme or DEFAULT).replace(**{"layout": "centred", **PROBLEMS[name], **changes})
 
 
-def from_dict(config: dict) -> ShockTube:
-    """The ``ShockTube`` of a stored configuration (``dataclasses.asdict``, via JSON)."""
-    names = {f.name for f in dataclasses.fields(ShockTube)}
+def from_dict(config: dict, cls: type = ShockTube):
+    """The configuration (``ShockTube``, or another scene's ``cls``) of a stored one
+    (``dataclasses.asdict``, via JSON: lists back to tuples)."""
+    names = {f.name for f in dataclasses.fields(cls)}
     unknown = set(config) - names
     if unknown:
-        raise ValueError(f"unknown shock-tube options in the stored config: {sorted(unknown)}")
-    return ShockTube(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})
+        raise ValueError(f"unknown {cls.__name__} options in the stored config: {sorted(unknown)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})
 
 
 # The book's (and the seed paper's) numerical options, exactly.
 BOOK = ShockTube()
 
-# The project's default scheme (chosen by measurement: the ablation table in the README's
-# "The shock tube").
-DEFAULT = ShockTube(
+# Adaptive h with the quintic spline, fixed ends, the book's particle layout and a CFL step
+# at 0.3: each choice measured in the ablation (docs/shock-tube.md); the sweep's
+# "default (quintic, adaptive h, CFL 0.3)" and the base of its configurations.
+ADAPTIVE = ShockTube(
     kernel="quintic",
     h=None,
     eta=1.0,
@@ -245,6 +254,26 @@ DEFAULT = ShockTube(
     cfl=0.3,
     ends="fixed",
 )
+
+# The default: the point of the accuracy sweep with the lowest L1 at or below ADAPTIVE's
+# cost (docs/benchmarks.md): ADAPTIVE with each particle at the centre of its cell and
+# CFL 0.5, on the compiled pair sums where they build ("centred, CFL 0.5, native": at 400
+# particles L1 rho 0.00206 against 0.00346, 0.055 s against 0.20 s steady).
+DEFAULT = ADAPTIVE.replace(layout="centred", cfl=0.5)
+
+# named schemes (``--preset NAME``, ``base = NAME`` in a scene file)
+PRESETS: dict[str, ShockTube] = {"default": DEFAULT, "book": BOOK, "adaptive": ADAPTIVE}
+
+
+def uses_native(native: bool | None, scene: Scene) -> bool:
+    """Whether a scene runs on the compiled pair sums: ``native`` if given (True refuses,
+    naming them, the terms they do not cover), else (None: auto) wherever they cover the
+    scene and build here."""
+    if native is not None:
+        return native
+    from .. import native as compiled
+
+    return not scene.native_gaps() and compiled.available()
 
 
 def _side_positions(n: int, lo: float, dx: float) -> np.ndarray:
@@ -316,8 +345,8 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         # row blocks keep a block's pair arrays in cache (integrate.blocked): at 51 200
         # particles (default scheme, one core) 29.1 against 36-40 ms per step
         block_rows=1024,
-        native=cfg.native,
     )
+    scene = dataclasses.replace(scene, native=uses_native(cfg.native, scene))
     c = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     params = Params(
         alpha=c(cfg.alpha),
@@ -426,6 +455,7 @@ def run(
     summary = {
         "n_particles": int(mob.sum()),
         "n_boundary": int((~mob).sum()),
+        "backend": "native" if scene.native else "xla",
         "steps": res.steps,
         "t_end": final["t"],
         "dt_min": res.dt_min,
