@@ -18,3 +18,20 @@ def test_ruff_clean():
         [ruff, "check", "jsph", "tests", "experiments"], cwd=ROOT, capture_output=True, text=True
     )
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_docs_are_rendered_from_their_sources():
+    """docs/*.md and README.md's tables are what experiments/make_docs.py renders from
+    docs/src/ and the results files: a changed result or template was regenerated, and
+    every relative link in them points at a file that exists."""
+    r = subprocess.run([sys.executable, "experiments/make_docs.py", "--check"], cwd=ROOT,
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_readme_is_a_guide():
+    """The README stays short and user-facing: no work-log references."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 250
+    for word in ("session", "issue #", "shared/validation"):
+        assert word not in text.lower(), word
