@@ -38,6 +38,7 @@ def test_write_accuracy_tables_and_figure(tmp_path):
     assert (tmp_path / "accuracy.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_one_measured_point_is_consistent():
     """A 2D box step: the rates follow from the step time and the counts, and the measured
     time is above XLA's flop floor (a floor above it would mean the count is wrong)."""
@@ -53,6 +54,7 @@ def test_one_measured_point_is_consistent():
     assert r["pairs"] / 2 <= r["pairs_evaluated"] < 0.7 * r["pairs"]
 
 
+@pytest.mark.slow
 def test_flop_count_is_per_pair_not_per_rebuild():
     """The floor's flop count holds the physics only: per listed pair it is about the same
     at 4x the particles.  (It once held the ghost walls' list rebuild, whose cost does not

@@ -24,6 +24,7 @@ def test_h_max_caps_the_adaptive_smoothing_length():
     assert float(uncapped[3]) == pytest.approx(10.0)
 
 
+@pytest.mark.slow
 def test_1d_ghost_walls_keep_a_gas_at_rest():
     """Reflecting walls in 1D: a uniform gas between them stays uniform and at rest."""
     cfg = bw.BlastWaves(n=100)
@@ -36,6 +37,7 @@ def test_1d_ghost_walls_keep_a_gas_at_rest():
     assert np.ptp(fr["rho"]) < 1e-10 and fr["rho"][0] == pytest.approx(1.0, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_blast_waves_start_and_the_walls_hold():
     """The first blast leaves the left wall, the walls hold every particle, rho and e stay
     positive, and the energy in the box is conserved (the walls do no work)."""
@@ -95,6 +97,7 @@ def test_sedov_2d_shock_radius_and_energy():
         ("sedov", ["--h-cap=3"], "h_cap must be in [1, 2]"),
     ],
 )
+@pytest.mark.slow
 def test_blast_cli_failures_are_one_line(command, args, message):
     r = run_cli(command, *args, "--quiet")
     assert r.returncode == 2 and "Traceback" not in r.stderr

@@ -15,6 +15,7 @@ from jsph.scenes import box, layers
 
 
 @pytest.mark.parametrize("boundary, energy_form", [("ghost", "own"), ("lj+dynamic", "symmetric")])
+@pytest.mark.slow
 def test_blocked_forces_match_whole_arrays(boundary, energy_form):
     scene, p, params, search = box.build(dim=2, n=12, boundary=boundary, pair_once=False)
     x = np.asarray(p.x)
@@ -36,6 +37,7 @@ def test_blocked_forces_match_whole_arrays(boundary, energy_form):
     "changes",
     [{}, {"book": True}, {"switch": True}, {"density": "continuity"}, {"conductivity": True}],
 )
+@pytest.mark.slow
 def test_blocked_shock_tube_matches_whole_arrays(changes):
     """The 1D shock tube runs in row blocks (1024 by default): blocks of 37 rows, not a
     divisor of the 400 rows, give the whole-array answer (the default and the book's
@@ -78,6 +80,7 @@ def _pulse(p):
 
 @pytest.mark.parametrize("dim, n, energy_form", [(2, 12, "own"), (2, 12, "symmetric"),
                                                  (3, 6, "own")])  # fmt: skip
+@pytest.mark.slow
 def test_each_pair_once_matches_both_sides(dim, n, energy_form):
     """Ghost box with a pressure pulse, a small skin so that the list rebuilds in the scan:
     the pair-once sums (each pair b > a, mirrored onto b) give the whole-array answer.
@@ -99,6 +102,7 @@ def test_each_pair_once_matches_both_sides(dim, n, energy_form):
         )
 
 
+@pytest.mark.slow
 def test_split_list_holds_each_pair_once_and_flags_a_full_spill():
     rng = np.random.default_rng(1)
     x = jnp.asarray(rng.uniform(0, 1, (400, 2)))

@@ -92,6 +92,7 @@ def test_box_corner_gets_face_and_corner_images():
 # c = 1.18).  Bounds are on max |v| over all saved frames; LJ walls leave the near-wall
 # density deficient (the kernel is truncated), which drives a transient of about 0.4.
 @pytest.mark.parametrize(("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3), ("lj", 0.6)])
+@pytest.mark.slow
 def test_gas_at_rest_stays_at_rest_in_a_box(boundary, vmax):
     scene, p, params, search = box.build(dim=2, n=16, boundary=boundary)
     res = integrate.run(scene, p, params, t_end=0.5, search=search)
@@ -142,6 +143,7 @@ def _still_pipe(boundary):
         ),
     ],
 )
+@pytest.mark.slow
 def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
     scene, p, params, search = pst.build(_still_pipe(boundary))
     res = integrate.run(scene, p, params, t_end=0.05, search=search)
@@ -150,6 +152,7 @@ def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
     assert res.leaked == 0
 
 
+@pytest.mark.slow
 def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
     cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.03)
     scene, p, params, search = pst.build(cfg)
@@ -198,6 +201,7 @@ def test_reflecting_walls_put_crossers_back_and_count_them():
 # The same in 3D (6^3 fluid particles, t = 0.3): measured max |v| 1.5e-15 (ghost with face,
 # edge and corner images), 2.9e-5 (dynamic).
 @pytest.mark.parametrize(("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3)])
+@pytest.mark.slow
 def test_gas_at_rest_stays_at_rest_in_a_3d_box(boundary, vmax):
     scene, p, params, search = box.build(dim=3, n=6, boundary=boundary)
     res = integrate.run(scene, p, params, t_end=0.3, search=search)

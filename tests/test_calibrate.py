@@ -16,6 +16,7 @@ def book():
     return cal.prepare(st.BOOK)
 
 
+@pytest.mark.slow
 def test_rollout_matches_the_host_driver(book):
     """The differentiable scan gives the run that `jsph shock-tube --book` gives."""
     p, c = jax.jit(book.final)(book.base)
@@ -26,6 +27,7 @@ def test_rollout_matches_the_host_driver(book):
     np.testing.assert_allclose(p.x, ref["final"]["x"], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences(book):
     g = cal.grad_check(book, [(1.0, 1.0), (0.6, 1.4), (0.8, 0.6)], eps=1e-6)
     assert g["max_rel_err"] <= 1e-5, g
@@ -33,6 +35,7 @@ def test_gradient_matches_central_differences(book):
         assert np.all(np.isfinite(row["grad"])) and np.linalg.norm(row["grad"]) > 0
 
 
+@pytest.mark.slow
 def test_gradient_finite_with_cfl_steps():
     """The default scheme's CFL step depends on alpha, beta; the gradient still exists."""
     r = cal.prepare(st.DEFAULT.replace(t_end=0.02))
@@ -40,6 +43,7 @@ def test_gradient_finite_with_cfl_steps():
     assert np.all(np.isfinite(g["points"][0]["grad"])) and g["max_rel_err"] <= 1e-5
 
 
+@pytest.mark.slow
 def test_fit_lowers_the_loss_and_keeps_params_positive(book):
     # a large step from a small start: a plain parametrisation would go negative
     res = cal.fit(book, alpha=0.05, beta=0.05, iterations=8, optimizer="adam", learning_rate=0.5)
@@ -48,6 +52,7 @@ def test_fit_lowers_the_loss_and_keeps_params_positive(book):
     assert all(h["alpha"] >= 0 and h["beta"] >= 0 for h in hist)
 
 
+@pytest.mark.slow
 def test_lbfgs_fit_reports_the_loss_at_its_final_parameters(book):
     """The final loss and gradient come from L-BFGS's state (no extra compile): they are
     those of a fresh evaluation at the parameters the fit returns."""
@@ -64,6 +69,7 @@ def test_softplus_round_trip():
     assert float(p.alpha) == pytest.approx(0.37) and float(p.beta) == pytest.approx(2.5)
 
 
+@pytest.mark.slow
 def test_sweep_vmap_equals_single_runs(book):
     sw = cal.sweep(book, [0.5, 1.0], [0.5, 1.0])
     assert sw["rho"].shape == (2, 2) and not sw["diverged"].any()
@@ -120,6 +126,7 @@ def test_cli_calibrate_json(tmp_path):
     assert (tmp_path / "calibration_profiles.png").exists()
 
 
+@pytest.mark.slow
 def test_wall_strength_gradient_matches_finite_differences_and_fit_improves():
     wr = cal.prepare_walls(n=10, t_end=0.05, wall_d=0.3)
     chk = cal.wall_grad_check(wr, 0.3, eps=1e-6)

@@ -42,6 +42,7 @@ def test_periodic_images_are_shifted_copies_and_crossings_wrap():
         Walls(surfaces=(Plane(0, 0.0, 1, period=1.0),), ghost=False)
 
 
+@pytest.mark.slow
 def test_uniform_flow_through_periodic_ends_stays_uniform():
     """Water moving at 1 m/s through a periodic box between free-slip plates for 0.3 s (the
     whole box crosses its own ends 0.3 times, every particle near the ends uses images):
@@ -88,6 +89,7 @@ def test_scene_drive_needs_one_component_per_axis():
         Scene(dim=2, drive=(1.0,))
 
 
+@pytest.mark.slow
 def test_stratified_channel_approaches_the_two_layer_solution():
     """Water under steam (1000:5, viscosities 100:10) driven by 80 Pa/m between no-slip
     plates, 10 particles across, to t = 6 s (about 6 of the water layer's viscous times):
@@ -104,6 +106,7 @@ def test_stratified_channel_approaches_the_two_layer_solution():
     assert res["lockhart_martinelli"]["G_LM"] > res["drive"]
 
 
+@pytest.mark.slow
 def test_channel_cli_json(tmp_path):
     import json
 

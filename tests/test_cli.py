@@ -90,6 +90,7 @@ def test_python_api_matches_cli_defaults():
     assert np.isfinite(st.run(cfg.replace(t_end=0.01))["l1"]["rho"])
 
 
+@pytest.mark.slow
 def test_progress_bar_on_a_terminal_only():
     import os
 
@@ -120,6 +121,7 @@ def test_progress_bar_on_a_terminal_only():
     assert "shock-tube [" not in piped.stderr + piped.stdout
 
 
+@pytest.mark.slow
 def test_pipe_shock_tube_json_and_outputs(tmp_path):
     r = run_cli(
         "pipe-shock-tube", "--scale", "0.08", "--t-end", "0.02", "--out", str(tmp_path),
@@ -145,6 +147,7 @@ def test_pipe_shock_tube_rejects_bad_boundary():
     assert "boundary must be one of" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_compilation_cache_serves_a_second_process(tmp_path):
     """With the disk cache on, a second fresh process reads its compiles from it."""
     env = {**os.environ, "JSPH_CACHE": "on", "JSPH_CACHE_DIR": str(tmp_path / "xla")}

@@ -112,6 +112,7 @@ def test_restart_from_half_way_matches_the_uninterrupted_run(tmp_path):
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a)), k
 
 
+@pytest.mark.slow
 def test_restart_in_a_wall_scene_matches_the_uninterrupted_run(tmp_path):
     scene, p, params, search = box.build(dim=2, n=8, boundary="ghost")
     p = p._replace(v=p.v.at[:, 0].set(0.1 * jnp.sin(7.0 * p.x[:, 1])))  # something to follow
@@ -138,6 +139,7 @@ def test_restart_state_errors_are_clear(tmp_path):
     assert "--restart: no such file" in r.stderr
 
 
+@pytest.mark.slow
 def test_cli_restart_appends_to_the_file(tmp_path):
     r = run_cli("shock-tube", "--t-end=0.1", f"--out={tmp_path}", "--quiet", "--json")
     assert r.returncode == 0, r.stderr
@@ -229,6 +231,7 @@ def test_particles_create_rejects_inconsistent_kind():
         (["--problem=toro3", "--t-end=0.002"], "negative e at particle 325 (fluid) in step 1"),
     ],
 )
+@pytest.mark.slow
 def test_cli_failures_are_one_line_without_traceback(args, message):
     r = run_cli("shock-tube", *args, "--quiet")
     assert r.returncode == 2
@@ -237,6 +240,7 @@ def test_cli_failures_are_one_line_without_traceback(args, message):
     assert len(lines) == 1 and lines[0].startswith("jsph: error: ") and message in lines[0]
 
 
+@pytest.mark.slow
 def test_compiled_function_cache_is_bounded_and_still_correct(monkeypatch):
     """~50 configurations in one process once hit the kernel's map limit ('LLVM compilation
     error: Cannot allocate memory'): the cache of compiled functions keeps the newest only."""

@@ -43,6 +43,7 @@ def _box_columns(dim: int, side: int):
                                                (2, 14, "wendland")])  # fmt: skip
 @pytest.mark.parametrize("own", [False, True])
 @pytest.mark.parametrize("once", [False, True], ids=["both-sides", "each-pair-once"])
+@pytest.mark.slow
 def test_passes_match_the_jax_equations(dim, side, kernel, own, once):
     """Each pair once (a mirror of the list's slots): the same sums, the other share of
     each pair going to the other row, its s_e into the other row's slot."""
@@ -70,6 +71,7 @@ def test_passes_match_the_jax_equations(dim, side, kernel, own, once):
                                atol=1e-12 * float(jnp.max(jnp.abs(de))))  # fmt: skip
 
 
+@pytest.mark.slow
 def test_grad_h_passes_match_the_jax_equations():
     """grad-h's own-h density (and d rho / d h) and momentum, each row with its own h,
     against ``physics.own_h_sums`` and ``physics.grad_h_momentum_rate`` (through the refs),
@@ -130,6 +132,7 @@ def test_grad_h_passes_match_the_jax_equations():
     np.testing.assert_allclose(g_d, g_r, rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(g_r))))
 
 
+@pytest.mark.slow
 def test_grad_h_shock_tube_native_matches_jax():
     """The grad-h tube (Newton solve over the compiled own-h density, the compiled grad-h
     momentum and its energy through ``heating``): the JAX path's states and energy."""
@@ -142,7 +145,11 @@ def test_grad_h_shock_tube_native_matches_jax():
     assert b["energy_drift"] < 1e-10
 
 
-@pytest.mark.parametrize("cfg", [st.DEFAULT, st.BOOK, st.DEFAULT.replace(energy_form="own")],
+SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("cfg", [st.DEFAULT, pytest.param(st.BOOK, marks=SLOW),
+                                 pytest.param(st.DEFAULT.replace(energy_form="own"), marks=SLOW)],
                          ids=["default", "book", "own-energy"])  # fmt: skip
 def test_shock_tube_native_matches_jax(cfg):
     a = st.run(cfg.replace(t_end=0.05, native=False))
@@ -152,6 +159,7 @@ def test_shock_tube_native_matches_jax(cfg):
         np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_float32_native_matches_jax():
     """(Also: a float32 run arrives at t_end; t + (t_end - t) once rounded back to t, 1e-9
     short of it, and the run stepped forever.)"""
@@ -162,6 +170,7 @@ def test_float32_native_matches_jax():
         np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=2e-5)
 
 
+@pytest.mark.slow
 def test_gradient_through_a_native_rollout_is_the_jax_one():
     """jax.grad of the L1 loss through a rollout: the compiled forward passes take the
     gradients of the JAX equations, so both paths give the same d loss / d (alpha, beta)."""
@@ -179,21 +188,23 @@ def test_gradient_through_a_native_rollout_is_the_jax_one():
 
 
 @pytest.mark.parametrize("dim, side", [(2, 12), (3, 6)])
-@pytest.mark.parametrize("search_native, once", [(False, False), (True, False), (True, True)],
-                         ids=["jax-search", "native-search", "native-each-pair-once"])  # fmt: skip
-def test_box_step_native_matches_jax(dim, side, search_native, once):
+@pytest.mark.slow
+def test_box_step_native_matches_jax(dim, side):
     """The box with ghost walls and a pressure pulse (the throughput benchmark's scene),
     with the lists built by either search (the ghost images' rebuilds included), and the
-    compiled sums over both sides of each pair or each pair once."""
+    compiled sums over both sides of each pair or each pair once: each the XLA path's run
+    (computed once)."""
     scene, p, params, search = bench._pulse_box(dim, side, "float64")
     a = integrate.run(scene, p, params, t_end=0.1, search=search)
-    nat_search = dataclasses.replace(search, split=False, native=search_native, mirror=once)
-    b = integrate.run(dataclasses.replace(scene, native=True), p, params, t_end=0.1,
-                      search=nat_search)  # fmt: skip
-    assert a.steps == b.steps > 3
-    for k in ("x", "v", "e", "rho"):
-        np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),
-                                   rtol=1e-10, atol=1e-13)  # fmt: skip
+    for search_native, once in ((False, False), (True, False), (True, True)):
+        nat_search = dataclasses.replace(search, split=False, native=search_native, mirror=once)
+        b = integrate.run(dataclasses.replace(scene, native=True), p, params, t_end=0.1,
+                          search=nat_search)  # fmt: skip
+        assert a.steps == b.steps > 3
+        for k in ("x", "v", "e", "rho"):
+            np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),
+                                       rtol=1e-10, atol=1e-13, err_msg=f"{k} {search_native=} "
+                                       f"{once=}")  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -242,6 +253,7 @@ def test_a_missing_compiler_is_named_before_tracing(monkeypatch):
 
 
 @pytest.mark.parametrize("boundary", ["ghost", "dynamic"])
+@pytest.mark.slow
 def test_pipe_native_matches_jax(boundary):
     """The pipe shock tube (3 000 particles, rebuilds included): with ghost walls the
     compiled search and sums, with wall particles the compiled search alone."""

@@ -188,6 +188,7 @@ NATIVE = pytest.param(True, id="native", marks=pytest.mark.skipif(
 @pytest.mark.parametrize("dim", [1, 2, 3])
 @pytest.mark.parametrize("cells_per_reach", [1, 2])
 @pytest.mark.parametrize("compiled", [False, NATIVE])
+@pytest.mark.slow
 def test_grid_matches_brute_force_with_per_point_radii(dim, cells_per_reach, compiled):
     x = jump_nd(dim)
     rng = np.random.default_rng(3)
@@ -202,6 +203,7 @@ def test_grid_matches_brute_force_with_per_point_radii(dim, cells_per_reach, com
 @pytest.mark.skipif(not native.available(), reason="no compiled search")
 @pytest.mark.parametrize("dim", [1, 2, 3])
 @pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+@pytest.mark.slow
 def test_native_grid_lists_what_the_jax_build_lists_in_its_order(dim, dtype):
     """Rows (fewer than the points), far-away image slots, per-point radii: the same
     [R, K] array, slot by slot, and the same counts."""

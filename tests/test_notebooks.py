@@ -25,6 +25,7 @@ SLOW = {
     [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW else p for p in NOTEBOOKS],
     ids=lambda p: p.name,
 )
+@pytest.mark.slow
 def test_notebook_executes(path, tmp_path):
     nb = nbformat.read(path, as_version=4)
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "stale outputs"

@@ -228,6 +228,7 @@ def test_centred_layout_closes_the_gap_at_the_diaphragm():
     assert x.min() == pytest.approx(-0.6 + 0.5 * dxl) and x.max() == pytest.approx(0.6 - 0.5 * dxr)
 
 
+@pytest.mark.slow
 def test_negative_energy_stops_the_run_and_the_own_pressure_form_keeps_it_positive():
     """Toro 3 (pressure jump 1e5), centred layout: eq. (8) as written drives the first cold
     particle's e negative in the first step; with the particle's own pressure it stays
@@ -251,6 +252,7 @@ def test_hard_problems_complete_positive_and_bounded(name, bound):
     assert res["l1"]["rho"] < bound
 
 
+@pytest.mark.slow
 def test_grad_h_solves_h_and_rho_together_and_conserves_energy():
     """grad-h: after the solve every moving particle has rho = m (eta / h) (1D) to 1e-6, the
     grad-h factor Omega is 1 in the uniform states and not at the shock, and the total

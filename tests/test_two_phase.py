@@ -80,6 +80,7 @@ def test_scene_of_phases_refuses_what_it_cannot_do():
 
 
 @pytest.mark.parametrize("rho_gas", [5.0, 1.0])
+@pytest.mark.slow
 def test_two_phases_at_rest_do_not_interpenetrate(rho_gas):
     """Water under steam (1000 : 5, a 10 bar geothermal line) or air (1000 : 1) in a closed
     box for 0.5 s (about 11 water sound crossings): no particle ends up among the other
@@ -105,6 +106,7 @@ def test_interpenetrated_counts_particles_inside_the_other_phase():
     assert layers.interpenetrated(x, phase, 0.25) == 1
 
 
+@pytest.mark.slow
 def test_layers_cli_json(tmp_path):
     import json
 
@@ -193,6 +195,7 @@ def test_no_slip_images_reverse_the_whole_velocity():
     np.testing.assert_allclose(np.asarray(gn)[0], [1.0, -2.0])
 
 
+@pytest.mark.slow
 def test_bubble_starts_to_rise_and_stays_whole():
     """Hysing case 1 at 16 across to t = 0.3: the bubble rises (V_c > 0 and growing), keeps
     its area within 0.5 %, no particle crosses into the other fluid, nothing leaks.
@@ -207,6 +210,7 @@ def test_bubble_starts_to_rise_and_stays_whole():
     assert res["rows"][-1]["y_c"] > 0.5
 
 
+@pytest.mark.slow
 def test_bubble_cli_json(tmp_path):
     import json
 
@@ -223,6 +227,7 @@ def test_bubble_cli_json(tmp_path):
     assert bad.returncode == 2 and "case must be 1 or 2" in bad.stderr
 
 
+@pytest.mark.slow
 def test_penalty_strength_is_differentiable_through_a_rollout():
     """d(kinetic energy after 30 steps)/dD of the penalty force, by jax.grad through the
     scanned rollout, against a central difference (the force is active: r0 = 1.2 spacing,

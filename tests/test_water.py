@@ -44,6 +44,7 @@ def test_small_tank_stays_hydrostatic():
     assert y.max() < 1.02 * cfg.height and y.min() > 0
 
 
+@pytest.mark.slow
 def test_hydrostatic_cli_json(tmp_path):
     import json
 
@@ -187,6 +188,7 @@ def test_scene_refuses_unsupported_water_terms():
         tank.Tank(n=8, delta=-0.1).validate()
 
 
+@pytest.mark.slow
 def test_reduced_dam_break_front_against_martin_moyce():
     """10 particles across the column to T = 1.8: at T = 1.602 the front leads Martin &
     Moyce's 1.884 by 0 to 0.35 (measured +0.17 here, +0.26 at 20 across, and the lead grows
@@ -204,6 +206,7 @@ def test_reduced_dam_break_front_against_martin_moyce():
     assert err["points"] == 3 and err["mean_abs"] < 0.3
 
 
+@pytest.mark.slow
 def test_dam_break_cli_json(tmp_path):
     import json
 
@@ -219,6 +222,7 @@ def test_dam_break_cli_json(tmp_path):
     assert bad.returncode == 2 and "need at least 4 particles across" in bad.stderr
 
 
+@pytest.mark.slow
 def test_small_3d_tank_stays_hydrostatic():
     """10^3 particles for 9 sound-crossing times.  The column rings in its quarter-wave mode
     (period 4 H / c0), so the instantaneous interior error peaks at 2.4 % of rho0 g H
@@ -233,6 +237,7 @@ def test_small_3d_tank_stays_hydrostatic():
     assert max(r["kinetic"] for r in res["rows"]) < 1e-5 * potential
 
 
+@pytest.mark.slow
 def test_settled_3d_tank_is_within_2_percent_at_every_frame():
     """After 0.2 s of damped settling the 3D tank no longer rings: 12^3 for 0.5 s (22 sound
     crossings), every frame within 2 % of rho0 g H (measured 1.23-1.24 %; 16^3: 1.23 %),
@@ -244,6 +249,7 @@ def test_settled_3d_tank_is_within_2_percent_at_every_frame():
     assert max(r["kinetic"] for r in res["rows"]) < 1e-6
 
 
+@pytest.mark.slow
 def test_jsph_run_takes_a_water_scene_file(tmp_path):
     import json
 
