@@ -85,7 +85,7 @@ plt.loglog(n, l1, "o-"); plt.xlabel("particles"); plt.ylabel("L1(ρ)");""",
         """from jsph import bench, native
 nat = native.available()  # the compiled pair sums where g++ builds them
 # two of the benchmark's configurations (bench.CONFIGS), at 400 k particles
-sweep = {"adaptive h (default)": "default (quintic, adaptive h, CFL 0.3)",
+sweep = {"default scheme": "centred, CFL 0.5",
          "constant h, fixed dt": "quintic, h 0.0075, dt 0.0025, fixed ends, native"}
 fig, ax = plt.subplots(figsize=(6, 4))
 for name, config in sweep.items():
