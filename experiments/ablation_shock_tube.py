@@ -37,7 +37,10 @@ CASES = [
     ("  ... with quintic, eta = 1.0 (--preset adaptive)", D),
     ("default + artificial conductivity", D.replace(conductivity=True)),
     ("default, alpha = 0.5", D.replace(alpha=0.5)),
-    ("+ centred layout, CFL 0.5 = jsph default (XLA's path)", st.DEFAULT.replace(native=False)),
+    (
+        "adaptive, centred layout, CFL 0.5 = jsph default (XLA's path)",
+        st.DEFAULT.replace(native=False),
+    ),
 ]
 
 

@@ -2,8 +2,8 @@
 
     python experiments/bench_1d.py [--max-n 51200] [--steps 50] [--out experiments/results]
 
-Writes ``bench_1d.csv``, ``bench_1d.md`` and ``bench_1d.png``.  The default scheme (quintic,
-adaptive h, fixed ends, CFL step) is timed over ``--steps`` steps after a warm-up chunk;
+Writes ``bench_1d.csv``, ``bench_1d.md`` and ``bench_1d.png``.  The adaptive preset (quintic,
+adaptive h, fixed ends, CFL step; XLA's path) is timed over ``--steps`` steps after a warm-up chunk;
 compile time is that of the AOT-compiled chunk, measured separately.
 """
 

@@ -24,7 +24,7 @@ jax.config.update("jax_enable_x64", True)
 from jsph import calibrate as cal
 from jsph.scenes import shock_tube as st
 n, remat = int(sys.argv[1]), sys.argv[2]
-r = cal.prepare(st.BOOK.replace(dt=0.2 / n))
+r = cal.prepare(st.BOOK.replace(dt=0.2 / n, native=False))  # XLA's path, as measured
 r = dataclasses.replace(r, remat=remat)
 f = jax.jit(r.loss)
 vg = jax.jit(jax.value_and_grad(r.loss))

@@ -40,7 +40,8 @@ def main() -> None:
         "|---|---|---|---|---|---|",
     ]
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
-    for name, cfg in (("40 steps (book)", st.BOOK), ("400 steps", st.BOOK.replace(dt=0.0005))):
+    book = st.BOOK.replace(native=False)  # XLA's path, as measured
+    for name, cfg in (("40 steps (book)", book), ("400 steps", book.replace(dt=0.0005))):
         r = cal.prepare(cfg)
         g = cal.grad_check(r, POINTS, eps=EPS)
         for row in g["points"]:

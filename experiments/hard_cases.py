@@ -5,7 +5,8 @@ LeBlanc's tube), at two resolutions and with each scheme variant, run to the pro
 time and record: completed?, min rho and min e over all frames, L1 of rho, v, p, e against
 the exact solution on the problem's window, steps, the largest Courant number, wall time.
 Writes ``experiments/results/hard_cases.{csv,md}`` and one figure per problem and
-resolution (the default scheme) under ``experiments/results/hard_cases/``.
+resolution (the base scheme) under ``experiments/results/hard_cases/``.  The base scheme
+is the adaptive preset on XLA's path, in the centred layout, as measured.
 
     python experiments/hard_cases.py            # everything (about 15 min on 2 cores)
     python experiments/hard_cases.py --only toro3 --resolutions 1

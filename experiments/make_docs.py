@@ -63,7 +63,7 @@ REGION_FILES = ("README.md",)  # hand-written files with regenerated regions
 SCRIPT = "python experiments/make_docs.py"
 
 _BENCH = "jsph bench --out experiments/results/bench --parts"
-_PIPE = "jsph pipe-shock-tube --boundary ghost --json"
+_PIPE = "jsph pipe-shock-tube --boundary ghost --backend xla --json"
 _BENCH_PIPE = "python experiments/bench_pipe.py --chunks 3 --boundary"
 
 # every source a table may cite -> the command that writes it (run from the repository root)
@@ -117,7 +117,8 @@ COMMANDS = {
         f"{_PIPE} | tail -n 1 > experiments/results/pipe_ghost_default.json"
     ),
     "experiments/results/pipe_ghost_default_native.json": (
-        f"{_PIPE} --native | tail -n 1 > experiments/results/pipe_ghost_default_native.json"
+        f"{_PIPE.replace('xla', 'native')} | tail -n 1 > "
+        "experiments/results/pipe_ghost_default_native.json"
     ),
     "experiments/results/pipe_ghost_scale0.2.json": (
         f"{_PIPE} --scale 0.2 | tail -n 1 > experiments/results/pipe_ghost_scale0.2.json"

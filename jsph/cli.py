@@ -408,6 +408,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     print(
         f"reproduce: jsph shock-tube --alpha {p1['alpha']:.6g} --beta {p1['beta']:.6g}"
         + (" --book" if args.book else "")
+        + (f" --preset {args.preset}" if getattr(args, "preset", None) else "")
     )
     if args.json:
         print(json.dumps(res))
@@ -424,6 +425,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from . import plot
 
     cfg = shock_tube_config(args)
+    if not _backend(args):  # the sweep measures XLA's batching (vmap) unless told otherwise
+        cfg = cfg.replace(native=False)
     cfg.validate()
     a0, a1, na = args.alphas
     b0, b1, nb = args.betas

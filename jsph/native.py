@@ -122,6 +122,12 @@ def available() -> bool:
     return _load()
 
 
+def auto() -> bool:
+    """Whether ``native=None`` (auto) takes the compiled passes: they are registered for
+    the CPU, so only where JAX computes on the CPU, and only where they build."""
+    return jax.default_backend() == "cpu" and available()
+
+
 def why_unavailable() -> str | None:
     """Why ``available()`` is False (the compiler's message), or None."""
     _load()

@@ -52,7 +52,7 @@ axes[0, 0].legend(fontsize=8);""",
         """rows = []
 for kernel, eta in [("cubic", 1.3), ("wendland", 1.3), ("quintic", 1.0), ("gaussian", 1.2)]:
     for density in ("summation", "continuity"):
-        r = st.run(st.DEFAULT.replace(kernel=kernel, eta=eta, density=density))
+        r = st.run(st.DEFAULT.replace(kernel=kernel, eta=eta, density=density, native=False))
         rows.append((kernel, density, r["l1"]["rho"], r["l1"]["v"], r["wall_s"]))
         print(f"{kernel:9s} {density:11s} L1(rho)={rows[-1][2]:.5f} L1(v)={rows[-1][3]:.5f} "
               f"wall={rows[-1][4]:.2f}s")

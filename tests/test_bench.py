@@ -118,12 +118,14 @@ def test_constant_h_configs_scale_h_and_dt_with_the_spacing():
     dx; the book's own row is the book's scheme; every configuration validates."""
     from jsph.scenes import shock_tube as st
 
-    assert bench.shock_tube_config("book (cubic, h 1.5 dx, dt fixed)", 1) == st.BOOK
+    book = bench.shock_tube_config("book (cubic, h 1.5 dx, dt fixed)", 1)
+    assert book == st.BOOK.replace(native=False)  # the sweep's XLA rows are XLA's path
     q = bench.shock_tube_config("quintic, h 0.0075, dt 0.0025, fixed ends, native", 4)
     assert (q.kernel, q.ends, q.native, q.resolution) == ("quintic", "fixed", True, 4)
     assert q.h == pytest.approx(0.0075 / 4) and q.dt == pytest.approx(0.0025 / 4)
     f = bench.shock_tube_config("book, fixed ends", 2)
-    assert f == st.BOOK.replace(ends="fixed", resolution=2, h=st.BOOK.h / 2, dt=st.BOOK.dt / 2)
+    assert f == st.BOOK.replace(ends="fixed", resolution=2, h=st.BOOK.h / 2, dt=st.BOOK.dt / 2,
+                                native=False)  # fmt: skip
     for name in (
         "default, native, float32",
         "quintic, h 0.0075, dt 0.0025, fixed ends, native, float32",

@@ -72,8 +72,10 @@ def test_fixed_dt_that_outgrows_the_limit_stops_the_run(monkeypatch):
 
 
 def test_cfl_runs_report_their_courant_number():
-    res = st.run(st.DEFAULT.replace(t_end=0.05))
-    assert 0.2 < res["courant_max"] <= 0.3 * 1.5  # cfl 0.3 of the limit at the step's start
+    cfg = st.DEFAULT.replace(t_end=0.05)
+    res = st.run(cfg)
+    # cfl of the limit at the step's start: the limit shrinks within the step a little
+    assert 0.5 * cfg.cfl < res["courant_max"] <= 1.5 * cfg.cfl
 
 
 def test_overlapping_particles_in_2d_rejected():

@@ -186,8 +186,8 @@ def test_convergence_default():
 
 def test_viscosity_switch_lowers_alpha_away_from_the_shock_and_keeps_the_error():
     """Morris-Monaghan switch (alpha_min 0.25, decay 0.1), measured: L1 rho 0.00340 against
-    0.00346 without it, in 590 steps instead of 936."""
-    cfg = st.DEFAULT.replace(switch=True)
+    0.00346 without it, in 590 steps instead of 936 (the adaptive preset)."""
+    cfg = st.ADAPTIVE.replace(switch=True)
     scene, p, params = st.build(cfg)
     res = integrate.run(scene, p, params, t_end=cfg.t_end)
     x, av = np.asarray(res.particles.x[:, 0]), np.asarray(res.particles.av)
@@ -199,7 +199,7 @@ def test_viscosity_switch_lowers_alpha_away_from_the_shock_and_keeps_the_error()
     assert av[near].max() > 2 * cfg.alpha_min  # measured 0.55 at this weak shock
     assert ((av >= cfg.alpha_min - 1e-12) & (av <= cfg.alpha + 1e-12)).all()
     l1 = st.l1_errors(cfg, res.frames[-1])
-    plain = st.run(st.DEFAULT)
+    plain = st.run(st.ADAPTIVE)
     assert l1["rho"] <= 1.05 * plain["l1"]["rho"] and l1["v"] <= 1.05 * plain["l1"]["v"]
     assert res.steps < 0.75 * plain["steps"]
 
@@ -207,7 +207,7 @@ def test_viscosity_switch_lowers_alpha_away_from_the_shock_and_keeps_the_error()
 def test_switch_state_survives_a_restart(tmp_path):
     from jsph import io
 
-    cfg = st.DEFAULT.replace(switch=True, t_end=0.1)
+    cfg = st.ADAPTIVE.replace(switch=True, t_end=0.1)
     full = st.run(cfg, out=tmp_path)
     path = tmp_path / "shock_tube.h5"
     state = io.read_state(path, frame=len(io.read_frames(path)["t"]) // 2)
@@ -217,7 +217,7 @@ def test_switch_state_survives_a_restart(tmp_path):
 
 
 def test_centred_layout_closes_the_gap_at_the_diaphragm():
-    _, book, _ = st.build(st.DEFAULT.replace(ends="free"))
+    _, book, _ = st.build(st.DEFAULT.replace(ends="free", layout="book"))
     _, cen, _ = st.build(st.DEFAULT.replace(ends="free", layout="centred"))
     dxl, dxr = 0.6 / 320, 0.6 / 80
     for p, gap in ((book, dxl + dxr), (cen, 0.5 * (dxl + dxr))):

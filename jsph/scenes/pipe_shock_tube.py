@@ -160,6 +160,7 @@ class PipeShockTube:
             cfl=self.cfl,
             ends="fixed",
             dtype=self.dtype,
+            native=False if self.native is False else None,  # XLA's path stays XLA's
         )
 
     @property
@@ -298,7 +299,7 @@ def build(cfg: PipeShockTube):
     )
     # the compiled search wherever it builds (auto) or asked for; the compiled sums with
     # it where they cover the scene (ghost walls: not wall particles' terms)
-    compiled = cfg.native if cfg.native is not None else native.available()
+    compiled = cfg.native if cfg.native is not None else native.auto()
     scene = dataclasses.replace(scene, native=compiled and not scene.native_gaps())
     once = scene.native  # the compiled sums evaluate each pair once (GridNeighbours.mirror)
     pad = R + 2 * search_reach + 2 * supp
@@ -453,7 +454,8 @@ def run(
         "rebuilds": res.rebuilds,
         "reallocations": res.reallocations,
         "dtype": cfg.dtype,
-        "backend": "native" if search.native else "xla",
+        # where the pair sums ran (the search: native_search)
+        "backend": "native" if scene.native else "xla",
         "native_search": search.native,
         "native_sums": scene.native,
         **errors(cfg, final),

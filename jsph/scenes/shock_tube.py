@@ -183,7 +183,7 @@ class ShockTube:
 # shocks that tests 3 and 4 launch.  Noh's planar implosion.  LeBlanc's tube: domain
 # [0, 9], diaphragm at 3, gamma = 5/3, rho 1 | 1e-3, e 0.1 | 1e-7, t = 6.
 PROBLEMS: dict[str, dict] = {
-    "liu": dict(left=(1.0, 0.0, 1.0), right=(0.25, 0.0, 0.1795), t_end=0.2, layout="book"),
+    "liu": dict(left=(1.0, 0.0, 1.0), right=(0.25, 0.0, 0.1795), t_end=0.2),
     "toro1": dict(left=(1.0, 0.0, 1.0), right=(0.125, 0.0, 0.1), t_end=0.25, window=(-0.5, 0.5)),
     "toro2": dict(left=(1.0, -2.0, 0.4), right=(1.0, 2.0, 0.4), t_end=0.15, window=(-0.5, 0.5)),
     "toro3": dict(left=(1.0, 0.0, 1000.0), right=(1.0, 0.0, 0.01), t_end=0.012, window=(-0.5, 0.5)),
@@ -221,13 +221,15 @@ PROBLEMS: dict[str, dict] = {
 def problem(name: str, scheme: ShockTube | None = None, **changes) -> ShockTube:
     """The named problem of ``PROBLEMS`` solved with ``scheme`` (default DEFAULT).
 
-    Every problem but ``liu`` (the book's case, in the book's layout) uses the centred
-    layout: the book's leaves a gap of two spacings at the diaphragm, and on Toro 3 the
-    density hole it makes dipped to 0.47 where the exact minimum is 0.575.
+    Every problem but ``liu`` (the book's case, in the scheme's own layout: the book's for
+    BOOK and ADAPTIVE, centred for DEFAULT) uses the centred layout: the book's leaves a
+    gap of two spacings at the diaphragm, and on Toro 3 the density hole it makes dipped to
+    0.47 where the exact minimum is 0.575.
     """
     if name not in PROBLEMS:
         raise ValueError(f"unknown problem {name!r}; choose from {', '.join(PROBLEMS)}")
-    return (scheme or DEFAULT).replace(**{"layout": "centred", **PROBLEMS[name], **changes})
+    layout = {} if name == "liu" else {"layout": "centred"}
+    return (scheme or DEFAULT).replace(**{**layout, **PROBLEMS[name], **changes})
 
 
 def from_dict(config: dict, cls: type = ShockTube):
@@ -273,7 +275,7 @@ def uses_native(native: bool | None, scene: Scene) -> bool:
         return native
     from .. import native as compiled
 
-    return not scene.native_gaps() and compiled.available()
+    return not scene.native_gaps() and compiled.auto()
 
 
 def _side_positions(n: int, lo: float, dx: float) -> np.ndarray:
