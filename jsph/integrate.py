@@ -1,6 +1,6 @@
 """Rates, the leap-frog step, and the chunked rollout.
 
-``make_step(scene, search)`` returns a pure ``step(carry, params) -> carry`` (kick-drift-kick
+``make_step(scene, search)`` returns a pure ``step(carry, params) -> carry`` (drift-kick-drift
 leap-frog, second order); ``scan_steps`` runs it under ``lax.scan``.  ``run`` is the host
 driver: it scans in chunks, and between chunks checks for neighbour-buffer overflow (then
 reallocates and reruns that chunk) and for non-finite fields, writes a frame and reports
