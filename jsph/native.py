@@ -32,6 +32,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import NamedTuple
@@ -87,6 +88,8 @@ def _build() -> Path:
     if lib.exists():
         return lib
     lib.parent.mkdir(parents=True, exist_ok=True)
+    print(f"jsph: building the compiled pair sums with {cxx} (once; about 30 s) into {lib}",
+          file=sys.stderr, flush=True)  # fmt: skip
     with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:  # build, then move: no torn file
         out = Path(tmp) / lib.name
         cmd = [cxx, *FLAGS, "-isystem", jax.ffi.include_dir(), str(SOURCE), "-o", str(out)]

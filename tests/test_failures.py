@@ -238,7 +238,8 @@ def test_cli_failures_are_one_line_without_traceback(args, message):
     r = run_cli("shock-tube", *args, "--quiet")
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
-    lines = r.stderr.strip().splitlines()
+    # (the one-time build of the compiled sums says so on a machine's first use)
+    lines = [ln for ln in r.stderr.strip().splitlines() if not ln.startswith("jsph: building")]
     assert len(lines) == 1 and lines[0].startswith("jsph: error: ") and message in lines[0]
 
 
