@@ -1194,6 +1194,10 @@ def run(
             f"{search!r}, which lists pairs by their mean h"
         )
     if resume is not None:
+        if len(resume["x"]) != particles.n:
+            raise ValueError(
+                f"the restart state has {len(resume['x'])} particles, the problem {particles.n}"
+            )
         carry = restore(scene, search, resume, params, t_end)
     else:
         carry = initial_carry(scene, search, particles, params, t_end)

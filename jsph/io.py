@@ -90,6 +90,14 @@ class FrameWriter:
                     del f.attrs["summary"]
             self.n = keep
 
+    @classmethod
+    def for_run(cls, path, *, config: dict, restart: dict | None = None) -> FrameWriter:
+        """The writer of a run's frames: a new file, or, for a restart (``read_state``) from
+        this same file, the file with its frames before the restart frame kept (the run
+        writes that frame again as its first)."""
+        same = restart is not None and Path(restart["path"]).resolve() == Path(path).resolve()
+        return cls(path, config=config, keep=restart["frame"] if same else None)
+
     def append(self, frame: dict, state: dict | None = None, *, xdmf: bool = True) -> None:
         """Write one frame (a dict as ``integrate.frame`` gives) and, optionally, its state;
         ``xdmf`` rewrites the XDMF description (so a killed run's file opens too)."""

@@ -424,18 +424,12 @@ def run(
     cfg.validate()
     exact.star_state(cfg.left, cfg.right, cfg.gamma)
     scene, particles, params = build(cfg)
-    if restart is not None and len(restart["x"]) != particles.n:
-        raise ValueError(
-            f"the restart state has {len(restart['x'])} particles, the problem {particles.n}"
-        )
     writer = None
     if out is not None:
         from .. import io
 
         path = Path(out) / "shock_tube.h5"
-        same = restart is not None and Path(restart["path"]).resolve() == path.resolve()
-        config = dataclasses.asdict(cfg)
-        writer = io.FrameWriter(path, config=config, keep=restart["frame"] if same else None)
+        writer = io.FrameWriter.for_run(path, config=dataclasses.asdict(cfg), restart=restart)
     res = integrate.run(
         scene,
         particles,
