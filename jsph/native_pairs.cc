@@ -497,6 +497,9 @@ inline int64_t upper_entries(const int32_t* row, int64_t n, int64_t a, int32_t* 
   return m;
 }
 
+// Rows go to threads by a static schedule, so each thread's buffer holds the same shares
+// every call and the sums are bitwise reproducible for a given thread count (a restart
+// continues the run it interrupted exactly; a dynamic schedule changed the last bit).
 template <typename T, int KER, int D>
 void density_once(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T sigma,
                   T* rho) {
@@ -509,7 +512,7 @@ void density_once(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_
     std::vector<int32_t> hb(K), hk(K);
     T f0, df0;
     Kern<T, KER, D>::f_df(T(0), f0, df0);
-#pragma omp for schedule(dynamic, 256)
+#pragma omp for schedule(static, 64)
     for (int64_t a = 0; a < R; ++a) {
       const T* pa = pts + a * W;
       const T ha = pa[D], ma = pa[D + 1], ina = pa[D + 2] != T(0) ? T(1) : T(0);
@@ -553,7 +556,7 @@ void momentum_once(const T* pts, const int32_t* idx, const int32_t* mirror, int6
     T* mine = buf.data() + size_t(omp_get_thread_num()) * (R + 1) * A;
     std::vector<int32_t> hb(K), hk(K);
     T trash[1];
-#pragma omp for schedule(dynamic, 256)
+#pragma omp for schedule(static, 64)
     for (int64_t a = 0; a < R; ++a) {
       const T* pa = pts + a * W;
       const T ha = pa[H], ma = pa[H + 1], qa = pa[H + 2], ra = pa[H + 3], ca = pa[H + 4];
