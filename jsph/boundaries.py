@@ -247,15 +247,55 @@ def sized_for(walls: Walls, x, kind=None, factor: float = 1.5, extra: int = 16) 
 
 
 def select_sources(walls: Walls, x: Array, kind: Array, reach: float) -> tuple[Array, Array]:
-    """Image sources: fluid particles within ``reach`` of every surface of an image type."""
+    """Image sources: fluid particles within ``reach`` of every surface of an image type.
+
+    One distance per surface and particle, then each type's sources picked from the same
+    table (one program for every type: a 3D box has 26, a loop over them made the compiled
+    step several times larger).
+    """
     n = x.shape[0]
-    srcs, over = [], jnp.asarray(False)
-    for combo, cap in zip(walls.image_types, walls.capacities, strict=True):
-        near = near_surfaces(walls, combo, x, kind, reach)
-        (s,) = jnp.nonzero(near, size=cap, fill_value=n)
-        srcs.append(s)
-        over = over | (jnp.sum(near) > cap)
-    return jnp.concatenate(srcs), over
+    d = jnp.stack([surf.distance(x) for surf in walls.surfaces])  # [S, N]
+    within = (d < reach) & (d > -reach)
+    member = np.zeros((len(walls.image_types), len(walls.surfaces)), bool)
+    for t, combo in enumerate(walls.image_types):
+        member[t, list(combo)] = True
+    missing = jnp.any(jnp.asarray(member)[:, :, None] & ~within[None], axis=1)  # [T, N]
+    near = (kind == FLUID)[None] & ~missing
+    caps = walls.capacities
+    picked = jax.vmap(lambda row: jnp.nonzero(row, size=max(caps), fill_value=n)[0])(near)
+    src = jnp.concatenate([picked[t, :cap] for t, cap in enumerate(caps)])
+    over = jnp.any(jnp.sum(near, axis=1) > jnp.asarray(caps))
+    return src, over
+
+
+def _plane_maps(walls: Walls, dim: int, velocity: bool):
+    """Every image slot's map when all image types are plane reflections (else None):
+    x' = sx * x + ox and v' = sv * v, one sign and offset per slot and axis (host arrays).
+
+    Each reflection across a plane at p on axis k is x_k -> 2p - x_k (a periodic end
+    shifts by the period instead); the velocity's normal component flips, or the whole
+    velocity at a no-slip plane.  Per axis these compose exactly as the reflections one
+    after another do (a type reflects once per axis), in the same floating-point operations.
+    """
+    if not all(isinstance(walls.surfaces[i], Plane) for c in walls.image_types for i in c):
+        return None
+    sx, ox, sv = [], [], []
+    for combo, a, b in walls.slots():
+        s, o, u = np.ones(dim), np.zeros(dim), np.ones(dim)
+        for i in combo:
+            surf = walls.surfaces[i]
+            k = surf.axis
+            if surf.period is not None:
+                o[k] += surf.side * surf.period
+            else:
+                s[k], o[k] = -s[k], 2 * surf.position - o[k]
+            if velocity and surf.no_slip:
+                u = -u
+            elif surf.period is None:
+                u[k] = -u[k]
+        for out, val in ((sx, s), (ox, o), (sv, u)):
+            out.append(np.broadcast_to(val, (b - a, dim)))
+    return tuple(np.concatenate(a) for a in (sx, ox, sv))
 
 
 def images(
@@ -269,16 +309,21 @@ def images(
     n = x.shape[0]
     xs = jnp.take(x, src, axis=0, mode="clip")
     vs = jnp.take(v, src, axis=0, mode="clip")
-    out_x, out_v = [], []
-    for combo, a, b in walls.slots():
-        gx, gv = xs[a:b], vs[a:b]
-        for i in combo:
-            surf = walls.surfaces[i]
-            gx, mirrored = _reflect(surf, gx, gv)
-            gv = -gv if velocity and getattr(surf, "no_slip", False) else mirrored
-        out_x.append(gx)
-        out_v.append(gv)
-    gx, gv = jnp.concatenate(out_x), jnp.concatenate(out_v)
+    maps = _plane_maps(walls, x.shape[-1], velocity)
+    if maps is not None:  # planes only: one multiply-add for every slot
+        sx, ox, sv = (jnp.asarray(a, x.dtype) for a in maps)
+        gx, gv = xs * sx + ox, vs * sv
+    else:
+        out_x, out_v = [], []
+        for combo, a, b in walls.slots():
+            gx, gv = xs[a:b], vs[a:b]
+            for i in combo:
+                surf = walls.surfaces[i]
+                gx, mirrored = _reflect(surf, gx, gv)
+                gv = -gv if velocity and getattr(surf, "no_slip", False) else mirrored
+            out_x.append(gx)
+            out_v.append(gv)
+        gx, gv = jnp.concatenate(out_x), jnp.concatenate(out_v)
     empty = (src >= n)[:, None]
     return jnp.where(empty, jnp.asarray(walls.far, x.dtype), gx), jnp.where(empty, 0.0, gv)
 
@@ -292,6 +337,8 @@ def image_mass(walls: Walls, x: Array, m: Array, src: Array) -> Array:
     """
     n = x.shape[0]
     ms = jnp.take(m, src, axis=0, mode="clip")
+    if _plane_maps(walls, x.shape[-1], True) is not None:  # planes only: the source's mass
+        return jnp.where(src < n, ms, 0.0)
     xs = jnp.take(x, src, axis=0, mode="clip")
     out = []
     for combo, a, b in walls.slots():
