@@ -359,6 +359,11 @@ def extend(a: Array, src: Array) -> Array:
     return jnp.concatenate([a, jnp.take(a, src, axis=0, mode="clip")])
 
 
+def live_points(x: Array, src: Array) -> Array:
+    """Which points of particles + images are not empty image slots (for the search)."""
+    return jnp.concatenate([jnp.ones(x.shape[0], bool), src < x.shape[0]])
+
+
 def augment(walls: Walls, x: Array, v: Array, src: Array) -> tuple[Array, Array]:
     """Positions and velocities of the particles followed by their images at ``src``."""
     gx, gv = images(walls, x, v, src)
@@ -377,10 +382,11 @@ def ghost_update(walls: Walls, search, x, v, kind, gl: GhostList, radius) -> tup
         src, over = select_sources(walls, x, kind, walls.ghost_reach)
         xb, vb = augment(walls, x, v, src)
         rb = extend(radius, src)
-        new = search.rebuild(xb, gl.nbrs, rb)
+        new = search.rebuild(xb, gl.nbrs, rb, live=live_points(x, src))
         return GhostList(new, src, gl.overflow | over), xb, vb, rb
 
-    gl, xa, va, ra = jax.lax.cond(search.stale(xa, gl.nbrs, ra), rebuild, lambda: (gl, xa, va, ra))
+    stale = search.stale(xa, gl.nbrs, ra, live=live_points(x, gl.src))
+    gl, xa, va, ra = jax.lax.cond(stale, rebuild, lambda: (gl, xa, va, ra))
     flag = gl.nbrs.did_buffer_overflow | search._too_far(ra)
     return gl._replace(nbrs=dataclasses.replace(gl.nbrs, did_buffer_overflow=flag)), xa, va
 
@@ -394,7 +400,9 @@ def ghost_allocate(walls: Walls, search, x, v, kind, radius, rows: int, extra: i
             "image slots per image type"
         )
     xa, _ = augment(walls, x, v, src)
-    nbrs = search.allocate(xa, extend(radius, src), extra_capacity=extra, rows=rows)
+    nbrs = search.allocate(
+        xa, extend(radius, src), extra_capacity=extra, rows=rows, live=live_points(x, src)
+    )
     return GhostList(nbrs, src, jnp.asarray(False))
 
 
@@ -406,7 +414,8 @@ def ghost_grow(walls: Walls, search, x, v, gl: GhostList, radius) -> GhostList:
             f"ghost_capacity={walls.ghost_capacity} image slots per image type"
         )
     xa, _ = augment(walls, x, v, gl.src)
-    return gl._replace(nbrs=search.grow(xa, gl.nbrs, extend(radius, gl.src)))
+    live = live_points(x, gl.src)
+    return gl._replace(nbrs=search.grow(xa, gl.nbrs, extend(radius, gl.src), live=live))
 
 
 def lj_acceleration(pairs_dx, pairs_r, wall_pair, d_strength, r0, n1: int, n2: int) -> Array:

@@ -79,6 +79,19 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
 BACKENDS = {"auto": None, "xla": False, "native": True}  # --backend -> the configs' native
 
 
+def _add_search_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--search",
+        choices=("grid", "jax-md"),
+        help="neighbour search: jsph's grid (default, faster here) or jax-md's cell list",
+    )
+
+
+def _search(args: argparse.Namespace) -> dict:
+    """{"search": ...} from --search, {} when it is not given (the configuration's default)."""
+    return {} if args.search is None else {"search": args.search}
+
+
 def _add_restart_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--restart",
@@ -490,7 +503,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 # pipe-shock-tube options that set a PipeShockTube field of the same name
 PIPE_OPTIONS = ("boundary", "scale", "radius", "kernel", "eta", "cfl", "alpha", "beta", "wall_d",
-                "t_end")  # fmt: skip
+                "t_end", "search")  # fmt: skip
 
 
 def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
@@ -602,6 +615,7 @@ def cmd_sedov(args: argparse.Namespace) -> int:
         t_end=args.t_end,
         h_cap=args.h_cap,
         dtype=dtype,
+        **_search(args),
     )
     cfg.validate()
     res = _with_progress(
@@ -662,7 +676,7 @@ def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
     if cfg is None:
         cfg = tank.Tank(
             n=args.n, t_end=args.t_end, alpha=args.alpha, dim=args.dim, settle=args.settle,
-            dtype=dtype,
+            dtype=dtype, **_search(args),
         )  # fmt: skip
     cfg.validate()
     res = _with_progress(args, "hydrostatic", lambda bar: tank.run(cfg, out=args.out, progress=bar))
@@ -697,6 +711,7 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
             tank_length=args.tank_length,
             alpha=args.alpha,
             dtype=_precision(args),
+            **_search(args),
         )
     else:
         _precision(cfg)
@@ -737,7 +752,7 @@ def cmd_layers(args: argparse.Namespace) -> int:
 
     cfg = layers.Layers(
         n=args.n, rho_gas=args.rho_gas, t_end=args.t_end, alpha=args.alpha, dtype=dtype,
-        penalty=args.penalty,
+        penalty=args.penalty, **_search(args),
     )  # fmt: skip
     cfg.validate()
     res = _with_progress(args, "layers", lambda bar: layers.run(cfg, out=args.out, progress=bar))
@@ -762,7 +777,9 @@ def cmd_bubble(args: argparse.Namespace) -> int:
     dtype = _precision(args)
     from .scenes import bubble
 
-    cfg = bubble.Bubble(case=args.case, n=args.n, t_end=args.t_end, alpha=args.alpha, dtype=dtype)
+    cfg = bubble.Bubble(
+        case=args.case, n=args.n, t_end=args.t_end, alpha=args.alpha, dtype=dtype, **_search(args)
+    )
     cfg.validate()
     res = _with_progress(
         args, f"bubble case {cfg.case}", lambda bar: bubble.run(cfg, out=args.out, progress=bar)
@@ -791,7 +808,9 @@ def cmd_channel(args: argparse.Namespace) -> int:
     dtype = _precision(args)
     from .scenes import channel
 
-    cfg = channel.Channel(n=args.n, t_end=args.t_end, drive=args.drive, dtype=dtype)
+    cfg = channel.Channel(
+        n=args.n, t_end=args.t_end, drive=args.drive, dtype=dtype, **_search(args)
+    )
     cfg.validate()
     res = _with_progress(args, "channel", lambda bar: channel.run(cfg, out=args.out, progress=bar))
     print(
@@ -875,6 +894,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
     _add_restart_option(p)
     _add_backend_option(p, "compiled search always; compiled sums with ghost walls only")
+    _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_pipe_shock_tube)
     p = sub.add_parser("sedov", help="the Sedov-Taylor point blast (2D/3D) against R(t)")
@@ -883,6 +903,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=float, default=1.4)
     p.add_argument("--t-end", type=float, default=0.08)
     p.add_argument("--h-cap", type=float, default=2.0, help="h_max / initial h, in [1, 2]")
+    _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_sedov)
     p = sub.add_parser("blast-waves", help="Woodward-Colella blast waves between two walls (1D)")
@@ -901,6 +922,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dim", type=int, default=2, help="2 or 3 (3: a cubic tank)")
     p.add_argument("--settle", type=float, default=0.2,
                    help="seconds of damped settling before the measured run (0.2)")  # fmt: skip
+    _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_hydrostatic)
     p = sub.add_parser("dam-break", help="2D dam break against Martin & Moyce, Koshizuka & Oka")
@@ -908,6 +930,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end-T", type=float, default=3.0, help="end in T = t sqrt(2g/a) (3)")
     p.add_argument("--tank-length", type=float, default=5.0, help="tank length / a (5)")
     p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
+    _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_dam_break)
     p = sub.add_parser("layers", help="water under a gas at rest in a closed box (two phases)")
@@ -916,6 +939,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, default=1.0, help="end time in s (1)")
     p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
     p.add_argument("--penalty", type=float, help="penalty force D between the phases (off)")
+    _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_layers)
     p = sub.add_parser("bubble", help="Hysing et al.'s 2D rising bubble (two phases)")
@@ -923,12 +947,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n", type=int, default=40, help="particles across the unit width (40)")
     p.add_argument("--t-end", type=float, default=3.0, help="end time (3)")
     p.add_argument("--alpha", type=float, default=0.0, help="artificial viscosity alpha (0)")
+    _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_bubble)
     p = sub.add_parser("channel", help="stratified water-steam flow in a periodic channel")
     p.add_argument("--n", type=int, default=20, help="particles across the channel (20)")
     p.add_argument("--t-end", type=float, default=6.0, help="end time in s (6)")
     p.add_argument("--drive", type=float, default=80.0, help="imposed -dp/dx in Pa/m (80)")
+    _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_channel)
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")

@@ -966,8 +966,9 @@ def _jitted(fn, scene, search):
 
 def compile_chunk(scene, search, chunk: int, carry: Carry, params: Params):
     """AOT-compiled chunk of ``chunk`` steps, cached per scene and argument shapes."""
-    sig = jax.tree.map(lambda a: (jnp.shape(a), jnp.result_type(a)), (carry, params))
-    key = ("chunk", scene, search, chunk, str(sig))
+    leaves, tree = jax.tree.flatten((carry, params))
+    sig = (str(tree), tuple((np.shape(a), str(getattr(a, "dtype", type(a)))) for a in leaves))
+    key = ("chunk", scene, search, chunk, sig)
     if (fn := _cached(key)) is not None:
         return fn, 0.0
     step = make_step(scene, search)
@@ -992,9 +993,11 @@ class RunResult(NamedTuple):
     reflections: int = 0  # wall crossings turned back by reflecting (ghost) walls
     rebuilds: int = 0  # neighbour-list rebuilds (2D/3D lists; the 1D list rebuilds every step)
     courant_max: float = 0.0  # largest dt / stability limit of a step taken (CFL runs: ~cfl)
+    search: str = ""  # the neighbour search that ran (``neighbours.describe``)
 
     def speed(self, n: int) -> dict:
-        """steps, compile_s, wall_s, s_per_step, particle_steps_per_s (n particles), leaked."""
+        """steps, compile_s, wall_s, s_per_step, particle_steps_per_s (n particles), leaked,
+        search."""
         return {
             "steps": self.steps,
             "compile_s": self.compile_s,
@@ -1002,6 +1005,7 @@ class RunResult(NamedTuple):
             "s_per_step": self.wall_s / max(self.steps, 1),
             "particle_steps_per_s": n * self.steps / max(self.wall_s, 1e-12),
             "leaked": self.leaked,
+            "search": self.search,
         }
 
 
@@ -1297,6 +1301,7 @@ def run(
         reflections=int(carry.reflections),
         rebuilds=rebuilds,
         courant_max=courant,
+        search=nb.describe(search),
     )
 
 

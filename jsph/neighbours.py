@@ -13,15 +13,21 @@ the value ``N`` (one past the last particle) marks an empty slot.  Self-pairs ar
   keeps the positions it was built at and rebuilds (inside the jitted step, ``lax.cond``)
   only when some point has moved more than half the skin.  ``native=True`` builds the same
   list in jsph's compiled C++ (``native.grid_build``; 15x faster in 3D).
-* 2D/3D, ``CellNeighbours``: jax-md cell lists (imported lazily, ``import jax_md`` costs
-  seconds), with a box checked to be at least 3 cutoffs on every side, because jax-md
-  silently falls back to an all-pairs search otherwise.  Measured on the 3D pipe (140 000
-  points, 4:1 density jump, 2 cores): ``allocate`` took 86 s and the first ``update`` ran
-  out of memory asking for 27 GB, so the grid search is the one scenes use.
+* 2D/3D, ``CellNeighbours``: jax-md's cell lists (``partition.neighbor_list``, imported
+  lazily: ``import jax_md`` costs seconds) behind the grid search's interface, so every
+  2D/3D scene can take it (``choose``; ``--search jax-md`` on the commands).  The box is
+  checked to be at least 3 cutoffs on every side, because jax-md silently falls back to an
+  all-pairs search otherwise.  It lists every pair within the one cut-off r_cutoff + skin
+  (the grid search: within each pair's mean radius + skin), so its rows are wider, and
+  its dense candidate buffers hold 3^d cells of the fullest cell's capacity per point:
+  measured on the pipe at a tenth of its size (11 500 points with the images), the same
+  L1 as the grid search, 4.6x the grid's XLA step time and 8x its memory.  The grid search
+  stays the default.
 
-Both kinds expose ``allocate(x)`` (host, sizes the buffer) and ``update(x, nbrs)`` (pure,
-jit-able) and carry ``did_buffer_overflow``: a list whose buffer was too small is truncated,
-so callers must check that flag and reallocate (see ``integrate.rollout``).
+Every search exposes ``allocate(x, radius, extra_capacity, rows, live)`` (host, sizes the
+buffers), ``stale``, ``rebuild``, ``update`` (pure, jit-able) and ``grow`` (host), and its
+list carries ``did_buffer_overflow``: a list whose buffer was too small is truncated, so
+callers must check that flag and reallocate (``integrate.run`` does).
 """
 
 from __future__ import annotations
@@ -41,7 +47,12 @@ __all__ = [
     "SortedNeighbours",
     "GridList",
     "GridNeighbours",
+    "CellList",
     "CellNeighbours",
+    "SEARCHES",
+    "check_search",
+    "describe",
+    "choose",
     "brute_force",
     "make",
     "pairs_of",
@@ -403,19 +414,19 @@ class GridNeighbours:
     def _too_far(self, radius) -> Array:
         return jnp.max(jnp.asarray(radius)) > self.r_cutoff
 
-    def allocate(self, x: Array, radius=None, extra_capacity: int = 0, rows=None) -> GridList:
+    def allocate(
+        self, x: Array, radius=None, extra_capacity: int = 0, rows=None, live=None
+    ) -> GridList:
         """Size the buffers for the current points (host call) and build the list.
 
         ``radius``: per-point interaction radii (or one for all; default ``r_cutoff``);
-        ``rows``: the number of leading points that get a neighbour row (default all).
+        ``rows``: the number of leading points that get a neighbour row (default all);
+        ``live``: unused here (empty image slots, parked far away, fall in an edge cell
+        and list nothing), taken for the interface ``CellNeighbours`` shares.
         """
         x = jnp.asarray(x)
         rows = x.shape[0] if rows is None else int(rows)
-        if radius is not None and bool(self._too_far(radius)):
-            raise ValueError(
-                f"interaction radius {float(jnp.max(jnp.asarray(radius))):g} exceeds the "
-                f"search's r_cutoff {self.r_cutoff:g}"
-            )
+        _refuse_radius(self, radius, grown=False)
         rad = self._radius(x, radius)
         if self.native:
             from . import native
@@ -432,7 +443,7 @@ class GridNeighbours:
         cap = int(np.ceil(int(probe.max_count) * self.capacity_multiplier)) + extra_capacity
         return self._with_split(_grid_build(self, x, rad, rows, max(cap, 1), run_cap))
 
-    def stale(self, x: Array, nbrs: GridList, radius=None) -> Array:
+    def stale(self, x: Array, nbrs: GridList, radius=None, live=None) -> Array:
         """True when a point moved more than half the skin, or a radius outgrew the list's."""
         # a pair not listed was at least (R_a + R_b)/2 + skin apart at the build; it may
         # interact once its separation has shrunk, plus its radii grown, by the skin:
@@ -444,7 +455,7 @@ class GridNeighbours:
             use = use + 0.5 * jnp.maximum(grown, 0.0)
         return jnp.max(use) > 0.5 * self.skin
 
-    def rebuild(self, x: Array, nbrs: GridList, radius=None) -> GridList:
+    def rebuild(self, x: Array, nbrs: GridList, radius=None, live=None) -> GridList:
         """Build at the same capacities (pure); the overflow flag is sticky."""
         rad = self._radius(x, radius)
         shape = nbrs.idx.shape
@@ -472,21 +483,31 @@ class GridNeighbours:
             new = dataclasses.replace(new, did_buffer_overflow=flag)
         return new
 
-    def grow(self, x: Array, nbrs: GridList, radius=None) -> GridList:
+    def grow(self, x: Array, nbrs: GridList, radius=None, live=None) -> GridList:
         """Reallocate after an overflow, with room for the largest counts seen."""
         x = jnp.asarray(x)
-        if radius is not None and bool(self._too_far(radius)):
-            raise ValueError(
-                f"an interaction radius grew to {float(jnp.max(jnp.asarray(radius))):g}, beyond "
-                f"the neighbour search's r_cutoff {self.r_cutoff:g}: rebuild the scene with a "
-                "larger r_cutoff"
-            )
+        _refuse_radius(self, radius, grown=True)
         k = nbrs.idx.shape[1]
         cap = int(np.ceil(max(int(nbrs.max_count), k + 1) * self.capacity_multiplier))
         run = int(np.ceil(max(int(nbrs.max_run), nbrs.run_cap) * self.capacity_multiplier)) + 1
         run = 1 if self.native else run
         lst = _grid_build(self, x, self._radius(x, radius), nbrs.idx.shape[0], cap, run)
         return self._with_split(lst, factor=2.0)  # a spill that overflowed once: room to grow
+
+
+def _refuse_radius(search, radius, *, grown: bool) -> None:
+    """Refuse (host) interaction radii beyond what ``search`` (grid or jax-md) covers."""
+    if radius is None or not bool(search._too_far(radius)):
+        return
+    big = float(jnp.max(jnp.asarray(radius)))
+    if grown:
+        raise ValueError(
+            f"an interaction radius grew to {big:g}, beyond the neighbour search's r_cutoff "
+            f"{search.r_cutoff:g}: rebuild the scene with a larger r_cutoff"
+        )
+    raise ValueError(
+        f"interaction radius {big:g} exceeds the search's r_cutoff {search.r_cutoff:g}"
+    )
 
 
 def split_pairs(idx: Array, m: int, width: int, spill_cap: int):
@@ -528,13 +549,49 @@ def _grid_build(search: GridNeighbours, x, rad, rows: int, capacity: int, run_ca
     return search._build(x, rad, rows, capacity, run_cap, 0)
 
 
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CellList:
+    """A jax-md neighbour list (``CellNeighbours``) behind ``GridList``'s interface.
+
+    ``idx`` is jax-md's dense list cut to the first ``rows`` points (jax-md gives every
+    point a row; images need none), with N_points marking an empty slot as in jax-md.
+    """
+
+    nl: object  # jax_md.partition.NeighborList over the search positions
+    did_buffer_overflow: Array  # sticky: jax-md's cell or neighbour buffer, or a point
+    # outside the box (jax-md's cells wrap, so it would lose pairs)
+    rebuilds: Array  # builds since allocation
+    rows: int = field(metadata=dict(static=True), default=0)
+
+    @property
+    def idx(self) -> Array:
+        return self.nl.idx[: self.rows]
+
+
 @dataclass(frozen=True)
 class CellNeighbours:
-    """jax-md cell-list neighbour list in 2D or 3D, over a free (non-periodic) box.
+    """jax-md's cell-list neighbour list (``partition.neighbor_list``) in 2D or 3D, behind
+    the same interface as ``GridNeighbours``, so that any 2D/3D scene can take it.
 
-    Positions are shifted by ``lo`` so the box is ``[0, hi - lo)``.  The cutoff is fixed
-    (``r_cutoff``); ``skin`` is the extra radius that lets the list survive motion of up to
-    half a skin between rebuilds (jax-md's ``dr_threshold``).
+    A pair is listed when |x_ab| < ``r_cutoff`` + ``skin`` (one radius for all: a superset
+    of the grid search's pair-mean radii, whose extra pairs lie beyond every kernel's
+    support and add exact zeros).  The list is rebuilt when a point moved more than half
+    the skin (``stale``), by jax-md inside the jitted step.  Positions are shifted by
+    ``lo``; every point that matters must lie in the box [lo, hi] (jax-md's cells wrap
+    around, so a point outside would lose its pairs: such a point marks the list
+    overflowed, and ``allocate`` refuses it).  Empty image slots (``live`` False) are
+    searched at sites of their own, a lattice of spacing just over the search radius in a
+    slab beyond the box's far end on the first axis (``_sites``): they list nothing and do
+    not crowd a cell (parked on one point, their pairs and jax-md's cell capacity, which is
+    the fullest cell's, would grow with their number).
+
+    Parameters
+    ----------
+    lo, hi : the box; every side at least 3 search radii (jax-md silently searches all
+        pairs otherwise, so a smaller box is refused).
+    r_cutoff : the largest interaction radius; skin : extra search radius.
+    capacity_multiplier : jax-md's room above the counts at allocation.
     """
 
     lo: tuple[float, ...]
@@ -547,38 +604,159 @@ class CellNeighbours:
         side = np.asarray(self.hi) - np.asarray(self.lo)
         if len(side) not in (2, 3):
             raise ValueError(f"CellNeighbours needs a 2D or 3D box, got {len(side)} sides")
-        reach = self.r_cutoff + self.skin
-        if np.any(side < 3.0 * reach):
+        if not self.r_cutoff > 0 or not self.skin >= 0:
+            raise ValueError(f"need r_cutoff > 0 and skin >= 0, got {self.r_cutoff}, {self.skin}")
+        if np.any(side < 3.0 * self.reach):
             raise ValueError(
                 f"box sides {side.tolist()} must each be at least 3x the search radius "
-                f"{reach:g}: jax-md would silently fall back to an all-pairs search"
+                f"{self.reach:g}: jax-md would silently fall back to an all-pairs search"
             )
 
-    def _fns(self):
+    @property
+    def reach(self) -> float:
+        return self.r_cutoff + self.skin
+
+    def _sites(self, g: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sites for ``g`` image slots when empty, and the box side that holds them (host).
+
+        Site k lies on a lattice of spacing 1.01 x the search radius in layers beyond
+        ``hi`` on the first axis, the first layer one spacing past it: no two sites, and no
+        site and point of the box, are within the search radius.
+        """
+        lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
+        step = 1.01 * self.reach
+        across = np.maximum(np.floor((hi[1:] - lo[1:]) / step).astype(int), 1)
+        k = np.arange(g)
+        layer, rest = np.divmod(k, int(np.prod(across)))
+        sites = np.empty((g, len(lo)))
+        sites[:, 0] = hi[0] + step * (1 + layer)
+        for i, j in enumerate(np.unravel_index(rest, tuple(across))):
+            sites[:, i + 1] = lo[i + 1] + step * (0.5 + j)
+        side = hi - lo
+        side[0] += step * (2 + (int(layer.max()) if g else 0))
+        return sites, side
+
+    def _fns(self, g: int):
         from jax_md import partition, space  # lazy: importing jax_md takes seconds
 
         disp, _ = space.free()
-        box = jnp.asarray(np.asarray(self.hi) - np.asarray(self.lo))
         return partition.neighbor_list(
             disp,
-            box,
-            r_cutoff=self.r_cutoff + self.skin,
-            dr_threshold=self.skin,
+            jnp.asarray(self._sites(g)[1]),
+            r_cutoff=self.r_cutoff,
+            dr_threshold=self.skin,  # jax-md lists within r_cutoff + dr_threshold
             capacity_multiplier=self.capacity_multiplier,
             format=partition.Dense,
         )
 
-    def _shift(self, x):
-        return x - jnp.asarray(self.lo, dtype=x.dtype)
+    def _positions(self, x: Array, rows: int, live) -> tuple[Array, Array]:
+        """Search positions (shifted by ``lo``) and whether a live point is outside the box."""
+        lo = jnp.asarray(self.lo, x.dtype)
+        hi = jnp.asarray(self.hi, x.dtype)
+        live = jnp.ones(x.shape[0], bool) if live is None else jnp.asarray(live)
+        outside = jnp.any(live & jnp.any((x < lo) | (x >= hi), axis=-1))
+        g = x.shape[0] - rows
+        if g:
+            sites = jnp.asarray(self._sites(g)[0], x.dtype)
+            x = x.at[rows:].set(jnp.where(live[rows:, None], x[rows:], sites))
+        return x - lo, outside
 
-    def allocate(self, x: Array, cutoff=None, extra_capacity: int = 0):
-        return self._fns().allocate(self._shift(jnp.asarray(x)), extra_capacity=extra_capacity)
+    def _too_far(self, radius) -> Array:
+        return jnp.max(jnp.asarray(radius)) > self.r_cutoff
 
-    def update(self, x: Array, nbrs, cutoff=None):
-        return nbrs.update(self._shift(x))
+    def allocate(
+        self, x: Array, radius=None, extra_capacity: int = 0, rows=None, live=None
+    ) -> CellList:
+        """Size jax-md's buffers for the current points and build the list (host call).
 
-    def grow(self, x: Array, nbrs, cutoff=None):
-        return self.allocate(x, extra_capacity=int(0.5 * nbrs.idx.shape[1]) + 1)
+        ``radius``: per-point interaction radii (checked against ``r_cutoff``); ``rows``:
+        the leading points that get a row (default all); ``live``: False marks an empty
+        slot (see the class docstring).
+        """
+        x = jnp.asarray(x)
+        rows = x.shape[0] if rows is None else int(rows)
+        _refuse_radius(self, radius, grown=False)
+        y, outside = self._positions(x, rows, live)
+        if bool(outside):
+            live_ = np.ones(x.shape[0], bool) if live is None else np.asarray(live)
+            xs = np.asarray(x)
+            bad = live_ & np.any((xs < self.lo) | (xs >= self.hi), axis=-1)
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"point {i} at {xs[i].tolist()} is outside the jax-md search box "
+                f"lo={self.lo} hi={self.hi}"
+            )
+        nl = self._fns(x.shape[0] - rows).allocate(y, extra_capacity=extra_capacity)
+        return CellList(nl, nl.did_buffer_overflow != 0, jnp.asarray(0, jnp.int32), rows)
+
+    def stale(self, x: Array, nbrs: CellList, radius=None, live=None) -> Array:
+        """True when a point moved more than half the skin since the last build."""
+        y, _ = self._positions(x, nbrs.rows, live)
+        moved = jnp.sum((y - nbrs.nl.reference_position) ** 2, axis=-1)
+        return jnp.max(moved) > (0.5 * self.skin) ** 2
+
+    def rebuild(self, x: Array, nbrs: CellList, radius=None, live=None) -> CellList:
+        """Build at the same capacities (pure); the overflow flag is sticky."""
+        y, outside = self._positions(x, nbrs.rows, live)
+        # jax-md rebuilds inside update() when a point moved dr_threshold / 2 from its
+        # reference position: an unreachable reference makes it rebuild now
+        far = nbrs.nl.set(reference_position=jnp.full_like(y, jnp.inf))
+        nl = far.update(y)
+        over = nbrs.did_buffer_overflow | (nl.did_buffer_overflow != 0) | outside
+        return CellList(nl, over, nbrs.rebuilds + 1, nbrs.rows)
+
+    def update(self, x: Array, nbrs: CellList, radius=None, live=None) -> CellList:
+        """Rebuild if stale (pure, ``lax.cond``); a radius beyond ``r_cutoff`` or a point
+        outside the box marks the list overflowed: never silently truncated."""
+        new = jax.lax.cond(
+            self.stale(x, nbrs, radius, live),
+            lambda: self.rebuild(x, nbrs, radius, live),
+            lambda: nbrs,
+        )
+        flag = new.did_buffer_overflow | self._positions(x, nbrs.rows, live)[1]
+        if radius is not None:
+            flag = flag | self._too_far(radius)
+        return dataclasses.replace(new, did_buffer_overflow=flag)
+
+    def grow(self, x: Array, nbrs: CellList, radius=None, live=None) -> CellList:
+        """Reallocate after an overflow (host call), with room to grow."""
+        _refuse_radius(self, radius, grown=True)
+        extra = int(0.5 * nbrs.nl.idx.shape[1]) + 1
+        new = self.allocate(x, extra_capacity=extra, rows=nbrs.rows, live=live)
+        return dataclasses.replace(new, rebuilds=nbrs.rebuilds + 1)
+
+
+SEARCHES = ("grid", "jax-md")
+
+
+def describe(search) -> str:
+    """A search's name in results: "sorted" (1D), "grid", "grid (compiled)" or "jax-md"."""
+    if isinstance(search, CellNeighbours):
+        return "jax-md"
+    if isinstance(search, GridNeighbours):
+        return "grid (compiled)" if search.native else "grid"
+    return "sorted"
+
+
+def check_search(kind: str) -> None:
+    """Refuse a search name other than ``SEARCHES``' (a scene configuration's ``search``)."""
+    if kind not in SEARCHES:
+        raise ValueError(f"search must be one of {', '.join(SEARCHES)}, got {kind!r}")
+
+
+def choose(search, kind: str = "grid"):
+    """The search of a 2D/3D scene as ``kind`` names it: ``"grid"`` keeps jsph's grid search
+    (``GridNeighbours``), ``"jax-md"`` gives jax-md's cell list over the same box, cut-off
+    and skin (``CellNeighbours``).  A 1D search (sorting) has no jax-md counterpart."""
+    check_search(kind)
+    if kind == "grid":
+        return search
+    if not isinstance(search, GridNeighbours) or len(search.lo) == 1:
+        raise ValueError("search='jax-md' needs a 2D or 3D scene (jax-md has no 1D cell lists)")
+    return CellNeighbours(
+        lo=search.lo, hi=search.hi, r_cutoff=search.r_cutoff, skin=search.skin,
+        capacity_multiplier=search.capacity_multiplier,
+    )  # fmt: skip
 
 
 def make(dim: int, *, lo=None, hi=None, r_cutoff=None, skin: float = 0.0):

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import integrate, io, kernels, plot
+from .. import neighbours as nb
 from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole, Phases
 from ..scene import Scene
@@ -67,8 +68,10 @@ class Bubble:
     frames: int = 61
     eta: float = 1.2
     dtype: str = "float64"
+    search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
     def validate(self) -> None:
+        nb.check_search(self.search)
         if self.case not in CASES:
             raise ValueError(f"case must be 1 or 2, got {self.case}")
         if self.n < 8:
@@ -129,7 +132,7 @@ def build(cfg: Bubble):
     rho = np.where(light, phases.eoses[1].density(p0), phases.eoses[0].density(p0))
     kern = kernels.CubicSpline()
     h = cfg.eta * s
-    search, reach = ghost_box_search((1.0, 2.0), h, kern)
+    search, reach = ghost_box_search((1.0, 2.0), h, kern, cfg.search)
     particles = Particles.create(
         x=jnp.asarray(x, dtype),
         v=jnp.zeros(x.shape, dtype),

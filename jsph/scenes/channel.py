@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import integrate, io, kernels, plot
+from .. import neighbours as nb
 from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole, Phases
 from ..scene import Scene
@@ -62,8 +63,10 @@ class Channel:
     frames: int = 21
     eta: float = 1.2
     dtype: str = "float64"
+    search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
     def validate(self) -> None:
+        nb.check_search(self.search)
         if self.n < 8:
             raise ValueError(f"need at least 8 particles across the channel, got n={self.n}")
         for name in ("height", "length", "rho_water", "rho_steam", "mu_water", "mu_steam",
@@ -144,7 +147,7 @@ def build(cfg: Channel):
     rho = np.where(phase == WATER, phases.eoses[0].density(p0), phases.eoses[1].density(p0))
     kern = kernels.CubicSpline()
     h = cfg.eta * s
-    search, reach = ghost_box_search((cfg.length, cfg.height), h, kern)
+    search, reach = ghost_box_search((cfg.length, cfg.height), h, kern, cfg.search)
     particles = Particles.create(
         x=jnp.asarray(x, dtype), v=jnp.zeros(x.shape, dtype), rho=jnp.asarray(rho, dtype),
         e=0.0, m=jnp.asarray(rho * s * s, dtype), h=h, phase=phase,

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import integrate, io, plot
+from .. import neighbours as nb
 from .tank import check_water_terms, water_box
 
 __all__ = ["DamBreak", "REFERENCES", "read_reference", "build", "front", "front_error", "run"]
@@ -58,8 +59,10 @@ class DamBreak:
     delta: float | None = None  # density diffusion coefficient (None: off)
     nu: float | None = None  # laminar kinematic viscosity in m^2/s (None: off)
     dtype: str = "float64"
+    search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
     def validate(self) -> None:
+        nb.check_search(self.search)
         if self.n < 4:
             raise ValueError(f"need at least 4 particles across the column, got n={self.n}")
         for name in ("a", "height_ratio", "g", "rho0", "c_factor", "t_end_T", "eta"):
@@ -99,6 +102,7 @@ def build(cfg: DamBreak):
         nu=cfg.nu,
         headroom=1.2,
         at_rest=False,
+        search=cfg.search,
     )
 
 

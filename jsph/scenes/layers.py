@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import integrate, io, kernels, plot
+from .. import neighbours as nb
 from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole, Phases
 from ..scene import Scene
@@ -58,8 +59,10 @@ class Layers:
     frames: int = 11
     eta: float = 1.2
     dtype: str = "float64"
+    search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
     def validate(self) -> None:
+        nb.check_search(self.search)
         if self.n < 4:
             raise ValueError(f"need at least 4 particles across, got n={self.n}")
         for name in ("width", "height", "g", "rho_water", "rho_gas", "c_factor", "t_end",
@@ -135,7 +138,7 @@ def build(cfg: Layers):
     m = rho * s * s  # every particle the volume s^2 of its lattice cell
     kern = kernels.CubicSpline()
     h = cfg.eta * s
-    search, reach = ghost_box_search((cfg.width, cfg.height), h, kern)
+    search, reach = ghost_box_search((cfg.width, cfg.height), h, kern, cfg.search)
     particles = Particles.create(
         x=jnp.asarray(x, dtype),
         v=jnp.zeros(x.shape, dtype),

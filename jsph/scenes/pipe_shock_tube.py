@@ -97,12 +97,14 @@ class PipeShockTube:
     skin: float = 0.75
     dtype: str = "float64"
     native: bool | None = None
+    search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
     def replace(self, **changes) -> PipeShockTube:
         return dataclasses.replace(self, **changes)
 
     def validate(self) -> None:
         """Reject bad input with a message naming the field and value (before compiling)."""
+        nb.check_search(self.search)
         if self.boundary not in BOUNDARIES:
             raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
         st.ShockTube(left=self.left, right=self.right, gamma=self.gamma).validate()
@@ -308,6 +310,7 @@ def build(cfg: PipeShockTube):
         lo=(-pad, -pad, -zpad), hi=(pad, pad, zpad), r_cutoff=r_cut, skin=skin,
         native=compiled, mirror=once,
     )  # fmt: skip
+    search = nb.choose(search, cfg.search)
 
     def c(v):
         return jnp.asarray(v, dtype)
@@ -450,7 +453,8 @@ def run(
         "dtype": cfg.dtype,
         # where the pair sums ran (the search: native_search)
         "backend": "native" if scene.native else "xla",
-        "native_search": search.native,
+        "native_search": getattr(search, "native", False),
+        "search": nb.describe(search),
         "native_sums": scene.native,
         **errors(cfg, final),
         "config": dataclasses.asdict(cfg),

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import exact, integrate
+from .. import neighbours as nb
 from ..eos import IdealGas
 from . import box
 
@@ -42,8 +43,10 @@ class Sedov:
     eta: float = 1.2
     h_cap: float = 2.0
     dtype: str = "float64"
+    search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
     def validate(self) -> None:
+        nb.check_search(self.search)
         if self.dim not in (2, 3):
             raise ValueError(f"the Sedov blast here is 2D or 3D, got dim={self.dim}")
         if self.n < 16:
@@ -99,7 +102,7 @@ def build(cfg: Sedov):
     w = np.where(r < 2 * h, w, 0.0)
     m = np.asarray(p.m)
     e = cfg.p_ambient / ((cfg.gamma - 1) * cfg.rho) + cfg.energy * w / (m * w.sum())
-    return scene, p._replace(e=jnp.asarray(e, dtype)), params, search
+    return scene, p._replace(e=jnp.asarray(e, dtype)), params, nb.choose(search, cfg.search)
 
 
 def shock_radius(cfg: Sedov, fr: dict) -> float:
@@ -147,6 +150,7 @@ def run(cfg: Sedov = Sedov(), *, out=None, progress=None) -> dict:
         "dim": cfg.dim,
         "n_particles": int(final["mobile"].sum()),
         "steps": res.steps,
+        "search": res.search,
         "compile_s": res.compile_s,
         "wall_s": res.wall_s,
         "s_per_step": res.wall_s / max(res.steps, 1),

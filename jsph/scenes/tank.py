@@ -50,8 +50,10 @@ class Tank:
     nu: float | None = None  # laminar kinematic viscosity in m^2/s (None: off)
     settle: float = 0.2  # seconds of damped settling before the measured run (0: none)
     dtype: str = "float64"
+    search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
     def validate(self) -> None:
+        nb.check_search(self.search)
         if self.settle < 0:
             raise ValueError(f"settle must be >= 0 seconds, got {self.settle}")
         if self.dim not in (2, 3):
@@ -80,9 +82,10 @@ def check_water_terms(cfg) -> None:
         raise ValueError(f"nu must be >= 0 (or None: off), got nu={cfg.nu}")
 
 
-def ghost_box_search(extent: tuple[float, ...], h: float, kern):
-    """The grid search and ghost reach of a box [0, extent] with ghost walls: cut-off 1.3 x
-    the kernel support (room for h to vary), skin h / 2, the box padded by the images."""
+def ghost_box_search(extent: tuple[float, ...], h: float, kern, kind: str = "grid"):
+    """The search (``kind``: ``neighbours.choose``) and ghost reach of a box [0, extent] with
+    ghost walls: cut-off 1.3 x the kernel support (room for h to vary), skin h / 2, the box
+    padded by the images."""
     r_cut = kern.support * h * 1.3
     skin = 0.5 * h
     reach = r_cut + skin
@@ -90,7 +93,7 @@ def ghost_box_search(extent: tuple[float, ...], h: float, kern):
     search = nb.GridNeighbours(
         lo=(-pad,) * len(extent), hi=tuple(e + pad for e in extent), r_cutoff=r_cut, skin=skin
     )
-    return search, reach
+    return nb.choose(search, kind), reach
 
 
 def water_box(
@@ -109,6 +112,7 @@ def water_box(
     nu: float | None = None,
     headroom: float = 1.5,
     at_rest: bool = True,
+    search: str = "grid",
 ):
     """Water on a lattice filling [0, fluid[k]] on every axis, in an open-topped tank.
 
@@ -116,6 +120,7 @@ def water_box(
     ``tank[k]`` on each horizontal axis k and at 0 on the vertical one; the top is free.
     ``at_rest``: the water stays near its layout, so the image slots are sized for it
     (``boundaries.sized_for``); otherwise every image type gets one slot per particle.
+    ``search``: the neighbour search (``neighbours.choose``).
     Cole's EOS (eq. 13), continuity density (eq. 7), no energy equation, artificial
     viscosity alpha (beta = 0); with ``delta`` the density diffusion, with ``nu`` the
     laminar viscosity.  The initial density is hydrostatic,
@@ -131,7 +136,8 @@ def water_box(
     m = rho0 * spacing**dim  # lattice cell mass at the reference density
     kern = kernels.CubicSpline()
     h = eta * spacing
-    search, reach = ghost_box_search(tuple(tank[: dim - 1]) + (headroom * fluid[-1],), h, kern)
+    extent = tuple(tank[: dim - 1]) + (headroom * fluid[-1],)
+    search, reach = ghost_box_search(extent, h, kern, search)
     particles = Particles.create(
         x=jnp.asarray(x, dt_),
         v=jnp.zeros(x.shape, dt_),
@@ -187,6 +193,7 @@ def build(cfg: Tank):
         dtype=cfg.dtype,
         delta=cfg.delta,
         nu=cfg.nu,
+        search=cfg.search,
     )
 
 
