@@ -20,8 +20,10 @@ cmd=${1:-shock-tube}
 shift || true
 case "$cmd" in
     # two workers (pytest-xdist), a test file per worker: compiling is single-threaded, so
-    # two files at once keep both cores busy (JSPH_TEST_WORKERS=0 runs in this process)
-    test) exec .venv/bin/python -m pytest -n "${JSPH_TEST_WORKERS:-2}" --dist loadfile "$@" ;;
+    # two files at once keep both cores busy (JSPH_TEST_WORKERS=0 runs in this process);
+    # the files go out longest first (tests/conftest.py), not by their number of tests
+    test) exec .venv/bin/python -m pytest -n "${JSPH_TEST_WORKERS:-2}" --dist loadfile \
+        --no-loadscope-reorder "$@" ;;
     jsph) exec .venv/bin/jsph "$@" ;;
     *) exec .venv/bin/jsph "$cmd" "$@" ;;
 esac

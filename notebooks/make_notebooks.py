@@ -50,7 +50,8 @@ axes[0, 0].legend(fontsize=8);""",
     (
         "code",
         """rows = []
-for kernel, eta in [("cubic", 1.3), ("wendland", 1.3), ("quintic", 1.0), ("gaussian", 1.2)]:
+kernels = [("cubic", 1.3), ("wendland", 1.3), ("quintic", 1.0), ("gaussian", 1.2)]
+for kernel, eta in kernels if FULL else kernels[::2]:  # the small size: two of the four
     for density in ("summation", "continuity"):
         r = st.run(st.DEFAULT.replace(kernel=kernel, eta=eta, density=density, native=False))
         rows.append((kernel, density, r["l1"]["rho"], r["l1"]["v"], r["wall_s"]))

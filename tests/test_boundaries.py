@@ -154,9 +154,9 @@ def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
 
 @pytest.mark.slow
 def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
-    # XLA's search: its lists at capacity x1 overflow in this run (the compiled search's,
-    # which auto would pick, did not: measured, 0 reallocations)
-    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.03,
+    # XLA's search: its lists at capacity x1 overflow in this run, by t = 0.01 (the compiled
+    # search's, which auto would pick, did not by t = 0.03: measured, 0 reallocations)
+    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.01,
                             native=False)  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     tight = dataclasses.replace(search, capacity_multiplier=1.0)

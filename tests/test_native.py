@@ -264,7 +264,7 @@ def test_pipe_native_matches_jax(boundary):
     for nat in (False, True):
         scene, p, params, search = pst.build(cfg.replace(native=nat))
         assert search.native == nat and scene.native == (nat and boundary == "ghost")
-        runs.append(integrate.run(scene, p, params, t_end=0.03, search=search,
+        runs.append(integrate.run(scene, p, params, t_end=0.012, search=search,
                                   keep_frames=False))  # fmt: skip
     a, b = runs
     assert a.steps == b.steps and a.rebuilds == b.rebuilds > 0
