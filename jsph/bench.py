@@ -14,8 +14,9 @@ that ``docs/`` shows were written with ``--out experiments/results/bench``):
 * scaling (``scaling``): 1D, 2D and 3D from 10^3 particles upwards, float64 and float32:
   seconds per step, rates, rebuild time and frequency, peak memory; ``scaling.{csv,md,png}``.
 * the floor: XLA's own count of the flops of one force evaluation (``cost_analysis``),
-  divided by the pairs, against this CPU's peak (``PEAK_FLOPS``); every throughput row
-  gives its time as a multiple of that floor.
+  divided by the pairs, against the peak measured on the machine the bench runs on
+  (``peak_flops``: a dense matrix product, both cores); every throughput row gives its
+  time as a multiple of that floor, so the column compares across machines.
 
 Each throughput and scaling point runs in a fresh process, so its peak memory is its own.
 """
@@ -23,6 +24,7 @@ Each throughput and scaling point runs in a fresh process, so its peak memory is
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import os
@@ -39,7 +41,7 @@ DEFAULT_OUT = "results/bench"
 __all__ = [
     "DEFAULT_OUT",
     "CONFIGS",
-    "PEAK_FLOPS",
+    "peak_flops",
     "accuracy",
     "throughput",
     "scaling",
@@ -87,10 +89,32 @@ CONFIGS: dict[str, dict] = {
 QUICK_CONFIGS = ("book (cubic, h 1.5 dx, dt fixed)", "centred, CFL 0.5")
 QUICK_NATIVE = ("quintic, h 0.0075, dt 0.0025, fixed ends, native",)  # where g++ builds it
 
-# Peak of this machine's CPU: 2 cores x 2.6 GHz x 2 AVX-512 FMA units x 2 flops x lanes
-# (16 in float32, 8 in float64).  An assumption about the FMA units, stated as such.
-CORES, GHZ = os.cpu_count() or 2, 2.6
-PEAK_FLOPS = {"float32": CORES * GHZ * 1e9 * 2 * 2 * 16, "float64": CORES * GHZ * 1e9 * 2 * 2 * 8}
+
+@functools.cache
+def peak_flops(dtype: str, n: int = 2048, repeat: int = 5) -> float:
+    """The machine's measured peak in flop/s: the best of ``repeat`` dense ``n`` x ``n``
+    matrix products (2 n^3 flops each) in ``dtype``, on every core XLA uses.
+
+    Measured, not assumed: machines of the same kind differ (an AVX2-only EPYC ran the same
+    step 2.2x slower than an AVX-512 Xeon), and a floor from an assumed peak reads as
+    far off on the slower one.  A matrix product is the densest code XLA runs on a CPU, so
+    the floor it sets is one a force evaluation could at best approach.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    if jnp.dtype(dtype) == jnp.float64 and not jax.config.jax_enable_x64:
+        raise ValueError("peak_flops('float64') needs jax_enable_x64 (it would time float32)")
+    a = jax.random.normal(jax.random.key(0), (n, n), jnp.dtype(dtype))
+    mm = jax.jit(lambda x: x @ x)
+    jax.block_until_ready(mm(a))
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        jax.block_until_ready(mm(a))
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * n**3 / best
+
 
 # published or measured-by-the-issue peers on this machine: (label, N, rho, v, p, e, wall s)
 PEERS = (
@@ -384,7 +408,8 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10,
     flops = _force_flops(flop_scene, search, carry, params)
     n_mob = int(jnp.sum(carry.particles.mobile))
     s_step = wall / done
-    floor = flops / PEAK_FLOPS[dtype] if flops else None
+    peak = peak_flops(dtype)
+    floor = flops / peak if flops else None
     return {
         "dim": dim,
         "n": n_mob,
@@ -403,6 +428,7 @@ def measure_step(dim: int, n: int, dtype: str, steps: int = 30, chunk: int = 10,
         "rebuild_s": rebuild_s,
         "flops_per_step": flops,
         "flops_per_pair": flops / max(pairs, 1) if flops else None,
+        "peak_gflops": peak / 1e9,
         "floor_s": floor,
         "x_floor": s_step / floor if floor else None,
         "overflow": bool(carry.overflow),
@@ -443,10 +469,10 @@ class _Frozen:
     def __getattr__(self, name):
         return getattr(self._search, name)
 
-    def update(self, x, nbrs, radius=None):
+    def update(self, x, nbrs, radius=None, **_):
         return nbrs
 
-    def rebuild(self, x, nbrs, radius=None):  # the ghost walls' rebuild, inside a lax.cond
+    def rebuild(self, x, nbrs, radius=None, **_):  # the ghost walls' rebuild, in a lax.cond
         return nbrs
 
 
@@ -464,8 +490,9 @@ def _force_flops(scene, search, carry, params) -> float | None:
         de, _ = integrate.heating(scene, f, p, p.v, prm)
         return f.dv, de
 
-    try:
-        cost = jax.jit(once).lower(carry.particles, carry.nbrs, params).compile().cost_analysis()
+    compiled = jax.jit(once).lower(carry.particles, carry.nbrs, params).compile()
+    try:  # only the analysis may be missing: an error in the evaluation above is raised
+        cost = compiled.cost_analysis()
     except Exception:  # noqa: BLE001 - a backend without cost analysis: no floor, say so
         return None
     if isinstance(cost, list):
@@ -533,8 +560,8 @@ def scaling(sizes=None, dtypes=("float64", "float32"), *, out=None, log=print,
 SCALING_COLUMNS = (
     "dim", "n", "dtype", "path", "pairs", "setup_s", "compile_s", "s_per_step",
     "particle_steps_per_s",
-    "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair", "floor_s",
-    "x_floor", "peak_rss_gb", "note", "date", "code",
+    "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair",
+    "peak_gflops", "floor_s", "x_floor", "peak_rss_gb", "note", "date", "code",
 )  # fmt: skip
 
 
@@ -548,12 +575,13 @@ def write_scaling(out, rows: list[dict]) -> dict:
         w.writerows(rows)
     head = (
         "| dim | N | dtype | path | pairs | compile s | s/step | particle-steps/s | pairs/s "
-        "| rebuilds/step | rebuild s | flops/pair | floor s | × floor | peak GB | note | date |"
+        "| rebuilds/step | rebuild s | flops/pair | peak GFLOP/s | floor s | × floor | peak GB "
+        "| note | date |"
     )
-    lines = [head, "|" + "---|" * 17]
+    lines = [head, "|" + "---|" * 18]
     keys = ("dim", "n", "dtype", "path", "pairs", "compile_s", "s_per_step", "particle_steps_per_s",
             "pair_interactions_per_s", "rebuilds_per_step", "rebuild_s", "flops_per_pair",
-            "floor_s", "x_floor", "peak_rss_gb", "note", "date")  # fmt: skip
+            "peak_gflops", "floor_s", "x_floor", "peak_rss_gb", "note", "date")  # fmt: skip
     for r in rows:
         lines.append("| " + " | ".join(_cell(r.get(k)) for k in keys) + " |")
     (out / "scaling.md").write_text("\n".join(lines) + "\n")

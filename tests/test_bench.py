@@ -136,3 +136,10 @@ def test_constant_h_configs_scale_h_and_dt_with_the_spacing():
             bench.shock_tube_config(changes, res).validate()
     with pytest.raises(ValueError, match="no sweep configuration 'cubic'"):
         bench.shock_tube_config("cubic")
+
+
+def test_peak_is_measured_on_this_machine():
+    """The floor's peak is a timed matrix product, in flop/s of the precision asked for."""
+    p32, p64 = bench.peak_flops("float32", n=256, repeat=2), bench.peak_flops("float64", n=256)
+    assert 1e8 < p64 and 1e8 < p32 < 1e14  # at least 0.1 GFLOP/s, below any CPU's peak
+    assert bench.peak_flops("float32", n=256, repeat=2) == p32  # measured once a process
