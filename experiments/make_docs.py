@@ -70,6 +70,7 @@ _BENCH_PIPE = "python experiments/bench_pipe.py --chunks 3 --boundary"
 COMMANDS = {
     "experiments/results/ablation_shock_tube.md": "python experiments/ablation_shock_tube.py",
     "experiments/results/defaults.csv": "python experiments/defaults.py",
+    "experiments/results/search.csv": "python experiments/search.py",
     "experiments/results/bench/accuracy.csv": f"{_BENCH} accuracy",
     "experiments/results/bench/accuracy.md": f"{_BENCH} accuracy",
     "experiments/results/bench/scaling.csv": f"{_BENCH} scaling",

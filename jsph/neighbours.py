@@ -21,8 +21,8 @@ the value ``N`` (one past the last particle) marks an empty slot.  Self-pairs ar
   (the grid search: within each pair's mean radius + skin), so its rows are wider, and
   its dense candidate buffers hold 3^d cells of the fullest cell's capacity per point:
   measured on the pipe at a tenth of its size (11 500 points with the images), the same
-  L1 as the grid search, 4.6x the grid's XLA step time and 8x its memory.  The grid search
-  stays the default.
+  L1 as the grid search, 4.4x the grid's XLA step time and 10x its peak memory
+  (``experiments/search.py``).  The grid search stays the default.
 
 Every search exposes ``allocate(x, radius, extra_capacity, rows, live)`` (host, sizes the
 buffers), ``stale``, ``rebuild``, ``update`` (pure, jit-able) and ``grow`` (host), and its
