@@ -10,7 +10,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .scenes import shock_tube as st  # noqa: E402
+# Scenes call these functions; the functions take what they need of a scene from its
+# configuration (``cfg.exact_fields``, ``cfg.frame_fields``, ...), so plot imports none.
+FIELDS = ("rho", "v", "p", "e")  # the panels, in order
 
 __all__ = ["shock_tube_figure", "shock_tube_axes"]
 
@@ -27,9 +29,9 @@ def shock_tube_axes(axes, cfg, fr: dict, l1: dict | None = None, label: str = "S
     x = fr["x"][:, 0]
     mob = fr["mobile"]
     xs = np.linspace(x.min(), x.max(), 2000)
-    ref = st.exact_fields(cfg, xs, fr["t"])
-    got = st.frame_fields(fr)
-    for ax, k in zip(np.ravel(axes), st.FIELDS, strict=True):
+    ref = cfg.exact_fields(xs, fr["t"])
+    got = cfg.frame_fields(fr)
+    for ax, k in zip(np.ravel(axes), FIELDS, strict=True):
         ax.axvspan(*cfg.window, color="0.93", zorder=0)
         ax.plot(xs, np.asarray(ref[k]), "k-", lw=1.2, label="exact")
         ax.plot(x[mob], got[k][mob], ".", ms=3, label=label)
@@ -82,8 +84,8 @@ def before_after(out, cfg, before: dict, after: dict, name: str = "calibration_p
     shock_tube_axes(axes, cfg, before["final"], None, label=f"before α={a0:.3g} β={b0:.3g}")
     x = after["final"]["x"][:, 0]
     mob = after["final"]["mobile"]
-    got = st.frame_fields(after["final"])
-    for ax, k in zip(np.ravel(axes), st.FIELDS, strict=True):
+    got = cfg.frame_fields(after["final"])
+    for ax, k in zip(np.ravel(axes), FIELDS, strict=True):
         ax.plot(x[mob], got[k][mob], ".", ms=3, label=f"after α={a1:.3g} β={b1:.3g}")
         ax.set_title(f"L1({k}): {before['l1'][k]:.4f} → {after['l1'][k]:.4f}", fontsize=9)
     axes[0, 0].legend(fontsize=8)
@@ -141,22 +143,19 @@ def shock_tube_animation(out, cfg, frames: list[dict], name: str = "shock_tube")
 def pipe_figure(out, cfg, fr: dict, summary: dict, name: str = "pipe_shock_tube") -> Path:
     """rho, v_z, p, e against z (like the seed paper's figures 4-5): all fluid particles on
     the top row, the core r < R/2 on the bottom row, the exact 1D solution as lines."""
-    from .scenes import pipe_shock_tube as pst
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ref_cfg = st.ShockTube(left=cfg.left, right=cfg.right, gamma=cfg.gamma, window=cfg.window)
     z = fr["x"][:, 2]
     mob = fr["mobile"] & (fr["kind"] == 0)
-    core = mob & pst.core_mask(cfg, fr["x"])
+    core = mob & cfg.core_mask(fr["x"])
     zs = np.linspace(-cfg.length, cfg.length, 2000)
-    ref = st.exact_fields(ref_cfg, zs, fr["t"])
-    got = pst.frame_fields(fr)
+    ref = cfg.reference().exact_fields(zs, fr["t"])
+    got = cfg.frame_fields(fr)
     fig, axes = plt.subplots(2, 4, figsize=(16, 7), constrained_layout=True, sharex=True)
     for row, (sel, what, key) in enumerate(
         ((mob, "all fluid", "l1_all"), (core, "core r < R/2", "l1_core"))
     ):
-        for ax, k in zip(axes[row], st.FIELDS, strict=True):
+        for ax, k in zip(axes[row], FIELDS, strict=True):
             ax.axvspan(*cfg.window, color="0.93", zorder=0)
             ax.plot(
                 z[sel], got[k][sel], ".", ms=1, alpha=0.4, rasterized=True, label=f"SPH, {what}"
@@ -398,8 +397,6 @@ def layers_figure(out, cfg, fr: dict, rows: list[dict], name: str = "layers") ->
 def bubble_figure(out, cfg, frames: list[dict], rows: list[dict], name: str | None = None) -> Path:
     """The bubble's particles at a few times, and its centroid, rise velocity and
     circularity against time with the benchmark's reference values marked."""
-    from .scenes.bubble import reference
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(1, 4, figsize=(16, 4.4), constrained_layout=True)
@@ -412,7 +409,7 @@ def bubble_figure(out, cfg, frames: list[dict], rows: list[dict], name: str | No
               title=f"Hysing case {cfg.case}, {cfg.n} across")  # fmt: skip
     ax[0].legend(fontsize=7, markerscale=4)
     t = [r["t"] for r in rows]
-    refs = reference(cfg.case)
+    refs = cfg.references()
     key_v = "V_c_max" if cfg.case == 1 else "V_c_max1"
     for i, (q, label) in enumerate((("y_c", "centroid y_c"), ("V_c", "rise velocity V_c"),
                                     ("circularity", "circularity")), start=1):  # fmt: skip
@@ -449,9 +446,7 @@ def channel_figure(out, cfg, fr: dict, summary: dict, name: str = "channel") -> 
     ax[0].legend(fontsize=7, loc="upper right")
     pr = summary["profile"]
     yy = np.linspace(0, cfg.height, 200)
-    from .scenes.channel import exact_profile
-
-    ax[1].plot(exact_profile(cfg, yy), yy, "k-", lw=1, label="exact (two-layer Poiseuille)")
+    ax[1].plot(cfg.exact_profile(yy), yy, "k-", lw=1, label="exact (two-layer Poiseuille)")
     ax[1].plot(pr["u"], pr["y"], "o", ms=4, label="SPH, row means")
     ax[1].axhline(cfg.depth, color="0.6", ls="--", lw=1, label="interface")
     lm = summary["lockhart_martinelli"]

@@ -11,7 +11,7 @@ from jsph.boundaries import Plane, Walls, beyond, images, reflect_back
 from jsph.eos import Cole
 from jsph.scene import Scene
 from jsph.scenes import channel
-from jsph.scenes.tank import ghost_box_search
+from jsph.scenes.common import ghost_box_search
 from jsph.state import Params, Particles
 
 

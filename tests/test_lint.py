@@ -35,3 +35,45 @@ def test_readme_is_a_guide():
     assert len(text.splitlines()) <= 250
     for word in ("session", "issue #", "shared/validation"):
         assert word not in text.lower(), word
+
+
+def _jsph_imports() -> dict[str, set[str]]:
+    """Each jsph module's jsph imports, those inside functions included (parsed, not run)."""
+    import ast
+
+    files = {".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in (ROOT / "jsph").rglob("*.py")}  # fmt: skip
+    graph = {}
+    for name, path in files.items():
+        pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.level or node.module.startswith("jsph")):
+                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else []))
+                for alias in node.names:
+                    deps.add(f"{target}.{alias.name}" if f"{target}.{alias.name}" in files
+                             else target)  # fmt: skip
+        graph[name] = {d for d in deps if d in files and d != name}
+    return graph
+
+
+def test_no_import_circle():
+    """No jsph module reaches itself through its imports (a scene imports plot, so plot
+    takes what it draws from the configuration it is given and imports no scene)."""
+    graph = _jsph_imports()
+    assert "jsph.plot" in graph["jsph.scenes.shock_tube"]  # the parse sees the imports
+    done, path = set(), []
+
+    def visit(m):
+        path.append(m)
+        for d in sorted(graph[m]):
+            assert d not in path, "import circle: " + " -> ".join(path[path.index(d) :] + [d])
+            if d not in done:
+                visit(d)
+        path.pop()
+        done.add(m)
+
+    for m in sorted(graph):
+        if m not in done:
+            visit(m)

@@ -11,7 +11,7 @@ import pytest
 
 from jsph import physics
 from jsph.eos import Cole, Phases
-from jsph.scenes import layers
+from jsph.scenes import common, layers
 
 
 def test_phases_pick_each_particles_eos():
@@ -101,9 +101,9 @@ def test_interpenetrated_counts_particles_inside_the_other_phase():
     g = (np.arange(10) + 0.5) * 0.1
     x = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
     phase = (x[:, 1] > 0.5).astype(int)
-    assert layers.interpenetrated(x, phase, 0.25) == 0
+    assert common.interpenetrated(x, phase, 0.25) == 0
     phase[np.argmin(np.linalg.norm(x - [0.45, 0.25], axis=1))] = 1  # a gas particle in water
-    assert layers.interpenetrated(x, phase, 0.25) == 1
+    assert common.interpenetrated(x, phase, 0.25) == 1
 
 
 @pytest.mark.slow

@@ -32,8 +32,7 @@ from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole, Phases
 from ..scene import Scene
 from ..state import Params, Particles
-from .layers import interpenetrated
-from .tank import ghost_box_search
+from .common import ghost_box_search, interpenetrated
 
 __all__ = ["Bubble", "CASES", "reference", "build", "measure", "run"]
 
@@ -69,6 +68,10 @@ class Bubble:
     eta: float = 1.2
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
+
+    def references(self) -> dict:
+        """The benchmark's reference values of this case (``reference``)."""
+        return reference(self.case)
 
     def validate(self) -> None:
         nb.check_search(self.search)

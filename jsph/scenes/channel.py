@@ -34,8 +34,7 @@ from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole, Phases
 from ..scene import Scene
 from ..state import Params, Particles
-from .layers import interpenetrated
-from .tank import ghost_box_search
+from .common import ghost_box_search, interpenetrated
 
 __all__ = ["Channel", "build", "exact_profile", "lockhart_martinelli", "run"]
 
@@ -64,6 +63,10 @@ class Channel:
     eta: float = 1.2
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
+
+    def exact_profile(self, y) -> np.ndarray:
+        """The exact steady velocity u(y) (``exact_profile``)."""
+        return exact_profile(self, y)
 
     def validate(self) -> None:
         nb.check_search(self.search)

@@ -2,7 +2,7 @@
 
 A water column a wide and ``height_ratio`` a high stands at the left end of a tank
 ``tank_length`` a long and is released at t = 0.  Same water and walls as the tank
-(``tank.water_box``: Cole's EOS with c0 = ``c_factor`` sqrt(2 g H), continuity density,
+(``common.water_box``: Cole's EOS with c0 = ``c_factor`` sqrt(2 g H), continuity density,
 ghost walls, free-slip, on the left, right and bottom).  The surge front is the largest x of
 the fluid; it is compared in the experiments' dimensionless form, Z = x/a against
 T = t sqrt(2 g / a), with the published fronts shipped in ``jsph/data``.
@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import integrate, io, plot
 from .. import neighbours as nb
-from .tank import check_water_terms, water_box
+from .common import check_water_terms, water_box
 
 __all__ = ["DamBreak", "REFERENCES", "read_reference", "build", "front", "front_error", "run"]
 

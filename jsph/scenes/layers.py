@@ -29,7 +29,7 @@ from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole, Phases
 from ..scene import Scene
 from ..state import Params, Particles
-from .tank import ghost_box_search
+from .common import ghost_box_search, interpenetrated
 
 __all__ = ["Layers", "build", "interpenetrated", "run"]
 
@@ -175,24 +175,6 @@ def build(cfg: Layers):
         delta=jnp.asarray(0.0 if cfg.delta is None else cfg.delta, dtype),
     )
     return scene, particles, params, search
-
-
-def interpenetrated(x: np.ndarray, phase: np.ndarray, radius: float, share: float = 0.75) -> int:
-    """Particles of which more than ``share`` of the neighbours within ``radius`` belong to
-    other phases: particles that crossed into another fluid.  (A particle on a curved
-    interface can have over half of its neighbours in the other fluid, as on the staircase
-    of a lattice circle 5 spacings in radius, hence 0.75, not 0.5.)"""
-    from scipy.spatial import cKDTree
-
-    pairs = cKDTree(x).query_pairs(radius, output_type="ndarray")
-    if len(pairs) == 0:
-        return 0
-    a, b = pairs[:, 0], pairs[:, 1]
-    other = (phase[a] != phase[b]).astype(np.int64)
-    n = len(x)
-    n_other = np.bincount(a, other, n) + np.bincount(b, other, n)
-    n_all = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
-    return int(np.sum(n_other > share * n_all))
 
 
 def _interface(cfg: Layers, fr: dict) -> tuple[float, float]:

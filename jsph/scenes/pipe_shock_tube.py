@@ -99,6 +99,18 @@ class PipeShockTube:
     native: bool | None = None
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
 
+    def reference(self) -> st.ShockTube:
+        """The 1D Riemann problem of this tube, on the same window (for exact profiles)."""
+        return st.ShockTube(left=self.left, right=self.right, gamma=self.gamma, window=self.window)
+
+    def core_mask(self, x) -> np.ndarray:
+        """``core_mask``: the particles with r < R / 2."""
+        return core_mask(self, x)
+
+    def frame_fields(self, fr: dict) -> dict:
+        """rho, v (axial), p, e of a frame (``frame_fields``)."""
+        return frame_fields(fr)
+
     def replace(self, **changes) -> PipeShockTube:
         return dataclasses.replace(self, **changes)
 
@@ -343,7 +355,7 @@ def frame_fields(fr: dict) -> dict:
 
 def errors(cfg: PipeShockTube, fr: dict) -> dict:
     """L1 on the window (all fluid and core), and the velocity plateau against u*."""
-    ref = st.ShockTube(left=cfg.left, right=cfg.right, gamma=cfg.gamma, window=cfg.window)
+    ref = cfg.reference()
     z = fr["x"][:, 2]
     mob = fr["mobile"] & (fr["kind"] == FLUID)
     core = mob & core_mask(cfg, fr["x"])

@@ -107,6 +107,14 @@ class ShockTube:
     dtype: str = "float64"
     native: bool | None = None
 
+    def exact_fields(self, x, t: float) -> dict:
+        """rho, v, p, e of the exact solution at positions x, time t (``exact_fields``)."""
+        return exact_fields(self, x, t)
+
+    def frame_fields(self, fr: dict) -> dict:
+        """rho, v, p, e of a frame of this scene (``frame_fields``)."""
+        return frame_fields(fr)
+
     def replace(self, **changes) -> ShockTube:
         return dataclasses.replace(self, **changes)
 
