@@ -483,22 +483,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from .scenefile import load
 
-    cfg, output = load(args.file)
-    from .scenes import dam_break, tank
-
+    scene, cfg, output = load(args.file)
     if args.float32:  # the flag overrides the file's dtype
         cfg = dataclasses.replace(cfg, dtype="float32")
-    if isinstance(cfg, (tank.Tank, dam_break.DamBreak)):
-        args.out = args.out or output.get("out")
-        run = cmd_hydrostatic if isinstance(cfg, tank.Tank) else cmd_dam_break
-        return run(args, cfg=cfg)
-    ns = build_parser().parse_args(["shock-tube"])
+    # the scene's own command, with its defaults for what the file does not set
+    ns = build_parser().parse_args([scene])
     ns.out = args.out or output.get("out")
     ns.json, ns.quiet, ns.float32 = args.json, args.quiet, cfg.dtype == "float32"
-    ns.preset = None
-    ns.animate = args.animate
-    ns.book = False
-    return cmd_shock_tube(ns, cfg=cfg)
+    if scene == "shock-tube":
+        ns.animate = args.animate
+    elif args.animate:
+        raise CliError(f"--animate is for shock-tube scene files, not {scene}")
+    return ns.func(ns, cfg=cfg)
 
 
 # pipe-shock-tube options that set a PipeShockTube field of the same name
@@ -506,13 +502,13 @@ PIPE_OPTIONS = ("boundary", "scale", "radius", "kernel", "eta", "cfl", "alpha", 
                 "t_end", "search")  # fmt: skip
 
 
-def cmd_pipe_shock_tube(args: argparse.Namespace) -> int:
+def cmd_pipe_shock_tube(args: argparse.Namespace, cfg=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", not args.float32)
     from .scenes import pipe_shock_tube as pst
 
-    restart, base = None, pst.PipeShockTube()
+    restart, base = None, pst.PipeShockTube() if cfg is None else cfg
     if args.restart:
         restart = _restart_state(args.restart)
         base = pst.from_dict(restart["config"])
@@ -604,19 +600,20 @@ def _print_files_and_json(args: argparse.Namespace, res: dict) -> None:
         print(json.dumps({k: v for k, v in res.items() if k != "final"}))
 
 
-def cmd_sedov(args: argparse.Namespace) -> int:
-    dtype = _precision(args)
+def cmd_sedov(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
     from .scenes import sedov
 
-    cfg = sedov.Sedov(
-        dim=args.dim,
-        n=args.n,
-        gamma=args.gamma,
-        t_end=args.t_end,
-        h_cap=args.h_cap,
-        dtype=dtype,
-        **_search(args),
-    )
+    if cfg is None:
+        cfg = sedov.Sedov(
+            dim=args.dim,
+            n=args.n,
+            gamma=args.gamma,
+            t_end=args.t_end,
+            h_cap=args.h_cap,
+            dtype=dtype,
+            **_search(args),
+        )
     cfg.validate()
     res = _with_progress(
         args, f"sedov {cfg.dim}D", lambda bar: sedov.run(cfg, out=args.out, progress=bar)
@@ -637,17 +634,18 @@ def cmd_sedov(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_blast_waves(args: argparse.Namespace) -> int:
-    dtype = _precision(args)
+def cmd_blast_waves(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
     from .scenes import blast_waves as bw
 
-    cfg = bw.BlastWaves(
-        n=args.n,
-        t_end=args.t_end,
-        energy_form=args.energy_form,
-        switch=args.switch,
-        dtype=dtype,
-    )
+    if cfg is None:
+        cfg = bw.BlastWaves(
+            n=args.n,
+            t_end=args.t_end,
+            energy_form=args.energy_form,
+            switch=args.switch,
+            dtype=dtype,
+        )
     cfg.validate()
     if not args.no_reference and args.reference is None and abs(cfg.t_end - 0.038) > 1e-12:
         raise CliError("the stored reference is at t = 0.038; use --no-reference at other times")
@@ -739,6 +737,8 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
             "leaked": sum(r["leaked"] for r in res["runs"]),
             "s_per_step": last["s_per_step"],
             "front_error": last["front_error"],
+            "search": last["search"],
+            "backend": last["backend"],
             "runs": [{k: v for k, v in r.items() if k != "final"} for r in res["runs"]],
             "files": res.get("files", {}),
         }
@@ -746,14 +746,15 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
     return 0
 
 
-def cmd_layers(args: argparse.Namespace) -> int:
-    dtype = _precision(args)
+def cmd_layers(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
     from .scenes import layers
 
-    cfg = layers.Layers(
-        n=args.n, rho_gas=args.rho_gas, t_end=args.t_end, alpha=args.alpha, dtype=dtype,
-        penalty=args.penalty, **_search(args),
-    )  # fmt: skip
+    if cfg is None:
+        cfg = layers.Layers(
+            n=args.n, rho_gas=args.rho_gas, t_end=args.t_end, alpha=args.alpha, dtype=dtype,
+            penalty=args.penalty, **_search(args),
+        )  # fmt: skip
     cfg.validate()
     res = _with_progress(args, "layers", lambda bar: layers.run(cfg, out=args.out, progress=bar))
     print(
@@ -773,13 +774,19 @@ def cmd_layers(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_bubble(args: argparse.Namespace) -> int:
-    dtype = _precision(args)
+def cmd_bubble(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
     from .scenes import bubble
 
-    cfg = bubble.Bubble(
-        case=args.case, n=args.n, t_end=args.t_end, alpha=args.alpha, dtype=dtype, **_search(args)
-    )
+    if cfg is None:
+        cfg = bubble.Bubble(
+            case=args.case,
+            n=args.n,
+            t_end=args.t_end,
+            alpha=args.alpha,
+            dtype=dtype,
+            **_search(args),
+        )
     cfg.validate()
     res = _with_progress(
         args, f"bubble case {cfg.case}", lambda bar: bubble.run(cfg, out=args.out, progress=bar)
@@ -804,13 +811,14 @@ def cmd_bubble(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_channel(args: argparse.Namespace) -> int:
-    dtype = _precision(args)
+def cmd_channel(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
     from .scenes import channel
 
-    cfg = channel.Channel(
-        n=args.n, t_end=args.t_end, drive=args.drive, dtype=dtype, **_search(args)
-    )
+    if cfg is None:
+        cfg = channel.Channel(
+            n=args.n, t_end=args.t_end, drive=args.drive, dtype=dtype, **_search(args)
+        )
     cfg.validate()
     res = _with_progress(args, "channel", lambda bar: channel.run(cfg, out=args.out, progress=bar))
     print(

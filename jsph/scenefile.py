@@ -1,10 +1,10 @@
 """Scene files: a small TOML file describing a run, for ``jsph run FILE``.
 
-    scene = "shock-tube"          # which scene: shock-tube, hydrostatic or dam-break
+    scene = "shock-tube"          # which scene: any command that runs one (``CONFIGS``)
     base = "default"              # shock-tube only: "default", "book" or "adaptive", the
                                   # scheme that the keys below modify
     left = [1.0, 0.0, 1.0]        # any field of the scene's configuration (ShockTube,
-    t_end = 0.2                   # tank.Tank or dam_break.DamBreak)
+    t_end = 0.2                   # PipeShockTube, tank.Tank, bubble.Bubble, ...)
     [output]                      # optional
     out = "results/sod"
 
@@ -17,12 +17,25 @@ import dataclasses
 import tomllib
 from pathlib import Path
 
-from .scenes import dam_break, tank
+from .scenes import blast_waves as bw
+from .scenes import bubble, channel, dam_break, layers, sedov, tank
+from .scenes import pipe_shock_tube as pst
 from .scenes import shock_tube as st
 
 __all__ = ["SceneFileError", "load"]
 
-CONFIGS = {"shock-tube": st.ShockTube, "hydrostatic": tank.Tank, "dam-break": dam_break.DamBreak}
+# every scene command -> its configuration: a file's keys are the configuration's fields
+CONFIGS = {
+    "shock-tube": st.ShockTube,
+    "pipe-shock-tube": pst.PipeShockTube,
+    "sedov": sedov.Sedov,
+    "blast-waves": bw.BlastWaves,
+    "hydrostatic": tank.Tank,
+    "dam-break": dam_break.DamBreak,
+    "layers": layers.Layers,
+    "bubble": bubble.Bubble,
+    "channel": channel.Channel,
+}
 SCENES = tuple(CONFIGS)
 BASES = st.PRESETS
 
@@ -67,7 +80,8 @@ def _coerce(path: str, key: str, value, annotation: str):
 
 
 def load(path) -> tuple:
-    """Read a scene file; return the configuration and the [output] table."""
+    """Read a scene file; return the scene's name, its configuration and the [output]
+    table."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -110,4 +124,4 @@ def load(path) -> tuple:
         cfg.validate()
     except ValueError as err:
         raise SceneFileError(f"{path}: {err}") from None
-    return cfg, output
+    return scene, cfg, output

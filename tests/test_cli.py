@@ -221,3 +221,17 @@ def test_scene_file_bad_output_and_float32(tmp_path, capsys):
     assert cli.main(["run", str(good), "--float32", "--json", "--quiet"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["config"]["dtype"] == "float32"
+
+
+@pytest.mark.slow
+def test_scene_file_of_a_two_phase_scene_runs_it(tmp_path, capsys):
+    """jsph run takes any scene's file: here the layers, small, with the scene's defaults
+    for the rest; --animate is refused where the scene has no animation."""
+    f = tmp_path / "layers.toml"
+    f.write_text('scene = "layers"\nn = 8\nt_end = 0.02\n')
+    assert cli.main(["run", str(f), "--animate", "--quiet"]) == 2
+    assert "--animate is for shock-tube scene files, not layers" in capsys.readouterr().err
+    assert cli.main(["run", str(f), "--json", "--quiet", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["leaked"] == 0 and out["interpenetrated"] == 0 and out["search"] == "grid"
+    assert out["config"]["n"] == 8 and out["config"]["t_end"] == 0.02

@@ -12,21 +12,22 @@ def test_shipped_scene_files_load():
     files = sorted(SCENES.glob("*.toml"))
     assert len(files) >= 3
     for f in files:
-        cfg, output = scenefile.load(f)
+        scene, cfg, output = scenefile.load(f)
+        assert isinstance(cfg, scenefile.CONFIGS[scene])
         cfg.validate()
         assert "out" in output
 
 
 def test_book_and_default_files_are_the_builtin_configs():
-    assert scenefile.load(SCENES / "liu_liu_book.toml")[0] == st.BOOK
-    assert scenefile.load(SCENES / "liu_liu_default.toml")[0] == st.DEFAULT
+    assert scenefile.load(SCENES / "liu_liu_book.toml")[1] == st.BOOK
+    assert scenefile.load(SCENES / "liu_liu_default.toml")[1] == st.DEFAULT
 
 
 def test_constant_h_file_is_the_sweeps_configuration():
     from jsph import bench
 
     name = "quintic, h 0.0075, dt 0.0025, fixed ends, native"
-    cfg = scenefile.load(SCENES / "liu_liu_constant_h.toml")[0]
+    cfg = scenefile.load(SCENES / "liu_liu_constant_h.toml")[1]
     assert cfg == bench.shock_tube_config(name, 1)
 
 
@@ -46,6 +47,10 @@ def test_constant_h_file_is_the_sweeps_configuration():
         ('scene = "dam-break"\nn = 2\n', "need at least 4 particles across the column"),
         ('scene = "hydrostatic"\ndim = 4\n', "the tank is 2D or 3D"),
         ('scene = "hydrostatic"\ndelta = "on"\n', "key 'delta' must be a number"),
+        ('scene = "pipe-shock-tube"\nboundary = "glue"\n', "boundary must be one of"),
+        ('scene = "bubble"\ncase = 3\n', "case must be 1 or 2"),
+        ('scene = "layers"\nsearch = "cells"\n', "search must be one of grid, jax-md"),
+        ('scene = "sedov"\ndim = 1\n', "2D or 3D"),
     ],
 )
 def test_malformed_file_names_the_problem(tmp_path, text, message):
@@ -58,8 +63,31 @@ def test_malformed_file_names_the_problem(tmp_path, text, message):
 def test_water_scene_files_are_their_configs():
     from jsph.scenes import dam_break, tank
 
-    cfg, output = scenefile.load(SCENES / "dam_break.toml")
+    _, cfg, output = scenefile.load(SCENES / "dam_break.toml")
     assert cfg == dam_break.DamBreak(n=20, t_end_T=3.0, alpha=0.1)
     assert output == {"out": "results/dam_break"}
-    cfg, _ = scenefile.load(SCENES / "hydrostatic.toml")
+    _, cfg, _ = scenefile.load(SCENES / "hydrostatic.toml")
     assert cfg == tank.Tank(n=20, t_end=0.5)
+
+
+def test_every_scene_command_takes_a_scene_file(tmp_path):
+    """Each scene's file is its configuration, defaults for what the file leaves out."""
+    from jsph.scenes import blast_waves as bw
+    from jsph.scenes import bubble, channel, layers, sedov
+    from jsph.scenes import pipe_shock_tube as pst
+
+    cases = {
+        "pipe-shock-tube": ('boundary = "dynamic"\nscale = 0.1\n',
+                            pst.PipeShockTube(boundary="dynamic", scale=0.1)),
+        "sedov": ("dim = 3\nn = 16\n", sedov.Sedov(dim=3, n=16)),
+        "blast-waves": ("n = 200\n", bw.BlastWaves(n=200)),
+        "layers": ("rho_gas = 1.0\npenalty = 5.0\n", layers.Layers(rho_gas=1.0, penalty=5.0)),
+        "bubble": ('case = 2\nsearch = "jax-md"\n', bubble.Bubble(case=2, search="jax-md")),
+        "channel": ("drive = 40.0\n", channel.Channel(drive=40.0)),
+    }  # fmt: skip
+    assert set(cases) | {"shock-tube", "hydrostatic", "dam-break"} == set(scenefile.CONFIGS)
+    for name, (text, want) in cases.items():
+        f = tmp_path / f"{name}.toml"
+        f.write_text(f'scene = "{name}"\n{text}')
+        scene, cfg, _ = scenefile.load(f)
+        assert scene == name and cfg == want, name
