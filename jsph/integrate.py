@@ -927,13 +927,18 @@ def initial_carry(
     """Allocate the neighbour list (unless given) and evaluate the rates at t = 0."""
     if nbrs is None:
         nbrs = allocate(scene, search, particles)
+    return _start_fn(scene, search)(particles, nbrs, params, t_end)
+
+
+def _start_fn(scene: Scene, search):
+    """``start_carry`` jitted, cached per scene and search."""
     key = ("start", scene, search)
     fn = _cached(key)
     if fn is None:
         fn = _remember(
             key, jax.jit(lambda p, nb_, prm, te: start_carry(scene, search, p, nb_, prm, te))
         )
-    return fn(particles, nbrs, params, t_end)
+    return fn
 
 
 # Compiled functions per scene, newest last.  Bounded: every executable keeps its machine
@@ -994,10 +999,11 @@ class RunResult(NamedTuple):
     rebuilds: int = 0  # neighbour-list rebuilds (2D/3D lists; the 1D list rebuilds every step)
     courant_max: float = 0.0  # largest dt / stability limit of a step taken (CFL runs: ~cfl)
     search: str = ""  # the neighbour search that ran (``neighbours.describe``)
+    backend: str = ""  # where the pair sums ran: "native" (jsph.native) or "xla"
 
     def speed(self, n: int) -> dict:
         """steps, compile_s, wall_s, s_per_step, particle_steps_per_s (n particles), leaked,
-        search."""
+        search, backend."""
         return {
             "steps": self.steps,
             "compile_s": self.compile_s,
@@ -1006,6 +1012,7 @@ class RunResult(NamedTuple):
             "particle_steps_per_s": n * self.steps / max(self.wall_s, 1e-12),
             "leaked": self.leaked,
             "search": self.search,
+            "backend": self.backend,
         }
 
 
@@ -1221,11 +1228,20 @@ def run(
             raise SimulationError("neighbour buffer kept overflowing after 20 reallocations")
         nbrs = regrow(scene, search, carry.particles, carry.nbrs)
         carry = initial_carry(scene, search, particles, params, t_end, nbrs)
-    synced = _jitted(density_at, scene, search)
+    start_fn = _start_fn(scene, search)
+
+    def synced(p: Particles, nbrs) -> Particles:
+        """``density_at`` for the frames and the result, by the program that evaluated the
+        rates at t = 0 (its rho and h are density_at's): one compile less per run."""
+        if scene.density != "summation":
+            return p
+        q = start_fn(p, nbrs, params, t_end).particles
+        return p._replace(rho=q.rho, h=q.h)
+
     frames: list[dict] = []
 
     def take(c: Carry) -> None:
-        fr = frame(scene, synced(c.particles, c.nbrs, params))
+        fr = frame(scene, synced(c.particles, c.nbrs))
         if keep_frames:
             frames.append(fr)
         if on_frame is not None:
@@ -1289,7 +1305,7 @@ def run(
         if int(carry.steps) > max_steps:
             raise fail(f"more than max_steps={max_steps} steps before t_end={t_end}", carry)
     return RunResult(
-        particles=synced(carry.particles, carry.nbrs, params),
+        particles=synced(carry.particles, carry.nbrs),
         frames=frames,
         steps=int(carry.steps),
         compile_s=compile_s,
@@ -1302,6 +1318,7 @@ def run(
         rebuilds=rebuilds,
         courant_max=courant,
         search=nb.describe(search),
+        backend="native" if scene.native else "xla",
     )
 
 
