@@ -151,7 +151,8 @@ Image(filename=str(plot.sweep_heatmap("nb_out", sw)))""",
         "code",
         """g = cal.grad_check(rollout, [(1.0, 1.0), (0.6, 1.4), (0.8, 0.6)], eps=1e-6)
 print("max relative error", g["max_rel_err"])
-curve = cal.fd_error_curve(rollout, (1.0, 1.0), [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8])
+steps = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8] if FULL else [1e-2, 1e-4, 1e-6, 1e-8]
+curve = cal.fd_error_curve(rollout, (1.0, 1.0), steps)
 plt.loglog([c["eps"] for c in curve], [c["rel_err"] for c in curve], "o-")
 plt.xlabel("FD step ε"); plt.ylabel("|FD − AD| / |AD|");""",
     ),
@@ -166,7 +167,7 @@ Image(filename=str(plot.loss_curve("nb_out", fit["history"])))""",
         "code",
         """problems = cal.heldout_problems(cfg)
 if not FULL:
-    problems = dict(list(problems.items())[:2])
+    problems = dict(list(problems.items())[:1])
 for name, prob in problems.items():
     d = st.run(prob.replace(alpha=cfg.alpha, beta=cfg.beta))["l1"]
     c = st.run(prob.replace(**fit["params"]))["l1"]

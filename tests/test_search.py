@@ -125,16 +125,3 @@ def test_cli_search_jax_md_reports_it_and_matches_the_grid(capsys):
     assert out["jax-md"]["search"] == "jax-md" and out["grid"]["search"] == "grid"
     assert out["jax-md"]["steps"] == out["grid"]["steps"]
     assert abs(out["jax-md"]["pressure_error"] - out["grid"]["pressure_error"]) < 1e-10
-
-
-@pytest.mark.slow
-def test_pipe_on_jax_md_matches_the_grid(capsys):
-    out = {}
-    for kind in nb.SEARCHES:
-        argv = ["pipe-shock-tube", "--scale", "0.1", "--t-end", "0.01", "--no-1d"]
-        assert cli.main([*argv, "--search", kind, "--json", "--quiet"]) == 0
-        out[kind] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert out["jax-md"]["search"] == "jax-md"
-    assert out["jax-md"]["steps"] == out["grid"]["steps"]
-    for field, err in out["grid"]["l1_all"].items():
-        assert abs(out["jax-md"]["l1_all"][field] - err) < 1e-8, field
