@@ -464,9 +464,9 @@ def run(
         "reallocations": res.reallocations,
         "dtype": cfg.dtype,
         # where the pair sums ran (the search: native_search)
-        "backend": "native" if scene.native else "xla",
+        "backend": res.backend,
         "native_search": getattr(search, "native", False),
-        "search": nb.describe(search),
+        "search": res.search,
         "native_sums": scene.native,
         **errors(cfg, final),
         "config": dataclasses.asdict(cfg),

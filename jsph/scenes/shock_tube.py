@@ -459,7 +459,7 @@ def run(
     summary = {
         "n_particles": int(mob.sum()),
         "n_boundary": int((~mob).sum()),
-        "backend": "native" if scene.native else "xla",
+        "backend": res.backend,
         "steps": res.steps,
         "t_end": final["t"],
         "dt_min": res.dt_min,
