@@ -40,6 +40,7 @@ __all__ = [
     "GhostList",
     "sized_for",
     "lj_acceleration",
+    "lj_frequency",
     "beyond",
     "outside",
 ]
@@ -426,6 +427,29 @@ def lj_acceleration(pairs_dx, pairs_r, wall_pair, d_strength, r0, n1: int, n2: i
     q = r0 / pairs_r
     mag = jnp.where(wall_pair & (pairs_r < r0), d_strength * (q**n1 - q**n2) / pairs_r**2, 0.0)
     return jnp.sum(mag[..., None] * pairs_dx, axis=1)
+
+
+def lj_frequency(pairs_dx, pairs_r, pairs_dv, wall_pair, d_strength, r0, n1: int, n2: int):
+    """Each row's highest rate in the wall force of eq. (12), whose inverse bounds the step.
+
+    omega_a = max_b max(sqrt(k_ab), n1 w_ab / r0) over its wall neighbours, with
+    k_ab = -d|f_ab|/dr = D [(n1 + 1) q^n1 - (n2 + 1) q^n2] / r^2 (q = r0 / r, r < r0) the
+    force's stiffness and w_ab = max(0, -v_ab . x_ab / r) the speed at which the pair closes
+    (r < 2 r0).  Leap-frog is stable for sqrt(k) dt < 2; the closing speed keeps a particle
+    from entering the steep r^-n1 rise (length r0 / n1) within one step, before its force
+    is felt (the CFL and force limits look at h, an order above that length).  1e-150 for a
+    row without a wall neighbour in range.
+    """
+    q = r0 / pairs_r
+    k = jnp.where(
+        wall_pair & (pairs_r < r0),
+        d_strength * ((n1 + 1) * q**n1 - (n2 + 1) * q**n2) / pairs_r**2,
+        0.0,
+    )
+    closing = -jnp.sum(pairs_dv * pairs_dx, axis=-1) / pairs_r
+    w = jnp.where(wall_pair & (pairs_r < 2 * r0), jax.nn.relu(closing) * n1 / r0, 0.0)
+    k = jnp.maximum(k, w * w)  # no sqrt at 0 below: finite gradients
+    return jnp.sqrt(jnp.maximum(jnp.max(k, axis=1), 1e-300))
 
 
 def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array, Array, Array]:

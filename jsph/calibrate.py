@@ -11,6 +11,7 @@ is then a pure function (a ``lax.scan`` of the leap-frog, neighbour search inclu
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -29,6 +30,9 @@ __all__ = [
     "Rollout",
     "prepare",
     "to_params",
+    "encode",
+    "FITTABLE",
+    "calibrate_wall",
     "from_params",
     "fit",
     "grad_check",
@@ -67,9 +71,15 @@ class Rollout:
     smooth_width: float = 0.01
     loss_kind: str = "l1"
     huber: float = 1e-3
+    average: float = 0.0
 
     def final_carry(self, params: Params) -> integrate.Carry:
         """The carry after ``n_steps`` scan steps (pure, differentiable in ``params``)."""
+        return self._rollout(params)[0]
+
+    def _rollout(self, params: Params) -> tuple[integrate.Carry, jax.Array]:
+        """The final carry and the mean of the loss at the chunk ends at or after
+        (1 - ``average``) t_end (NaN when ``average`` is 0: none is taken)."""
         scene, search = self.scene, self.search
         step = integrate.make_step(scene, search)
         if self.remat == "step":
@@ -78,16 +88,22 @@ class Rollout:
             scene, search, self.particles, self.nbrs, params, self.cfg.t_end
         )
         n_chunks, rest = divmod(self.n_steps, self.chunk)
+        t_from = (1.0 - self.average) * self.cfg.t_end * (1 - 1e-9)
 
         def body(c, _):
-            return integrate.scan_steps(step, c, params, self.chunk), None
+            c = integrate.scan_steps(step, c, params, self.chunk)
+            if not self.average:
+                return c, (jnp.zeros(()), jnp.zeros((), bool))
+            p = integrate.density_at(scene, search, c.particles, c.nbrs, params)
+            return c, (self._loss_of(p, c.particles.t), c.particles.t >= t_from)
 
         if self.remat in ("chunk", "step"):
             body = jax.checkpoint(body)
-        carry, _ = jax.lax.scan(body, carry, None, length=n_chunks)
+        carry, (losses, taken) = jax.lax.scan(body, carry, None, length=n_chunks)
         if rest:
             carry = integrate.scan_steps(step, carry, params, rest)
-        return carry
+        mean = jnp.sum(jnp.where(taken, losses, 0.0)) / jnp.sum(taken)
+        return carry, mean
 
     def final(self, params: Params):
         """Final particles (density re-summed at the final positions) and the carry."""
@@ -95,12 +111,20 @@ class Rollout:
         p = integrate.density_at(self.scene, self.search, c.particles, c.nbrs, params)
         return p, c
 
+    def scale(self) -> dict:
+        """The length of each fitted parameter (``to_params``): the spacing for wall_r0."""
+        return {"wall_r0": self.cfg.length / self.cfg.counts()[0]}
+
     def fields(self, p) -> dict:
         pres = self.scene.eos.pressure(p.rho, p.e)
         return {"rho": p.rho, "v": p.v[:, 0], "p": pres, "e": p.e}
 
-    def exact_at(self, x):
-        return st.exact_fields(self.cfg, x, self.cfg.t_end)
+    def exact_at(self, x, t=None):
+        """The exact fields at x at time t (default t_end; t may be traced: the Riemann
+        solution is self-similar, a function of x / t)."""
+        if t is None:
+            return st.exact_fields(self.cfg, x, self.cfg.t_end)
+        return st.exact_fields(self.cfg, x / t, 1.0)
 
     def valid(self, c: integrate.Carry) -> jax.Array:
         """True when a rollout gave an honest answer: no overflow, finite, reached t_end."""
@@ -115,19 +139,24 @@ class Rollout:
         with g(r) = sqrt(r^2 + delta^2) - delta (smoothed L1, ``loss_kind="l1"``, the
         default, delta = ``huber``) or g(r) = r^2 (``loss_kind="mse"``), and
         w_a = sigmoid((x_a - A)/d) sigmoid((B - x_a)/d), d = ``smooth_width``, so that
-        particles entering or leaving the window change L smoothly.
+        particles entering or leaving the window change L smoothly.  With ``average`` > 0,
+        the mean of L at the chunk ends in the last ``average`` t_end, against the exact
+        solution at each (a final-time loss wiggles with the phase of any ringing).
         """
+        if self.average:
+            c, mean = self._rollout(params)
+            return jnp.where(self.valid(c), mean, jnp.nan)
         p, c = self.final(params)
         # never a silently wrong number: NaN when the list overflowed, a field went
         # non-finite or the scan ran out of steps before t_end
         return jnp.where(self.valid(c), self._loss_of(p), jnp.nan)
 
-    def _loss_of(self, p) -> jax.Array:
+    def _loss_of(self, p, t=None) -> jax.Array:
         x = p.x[:, 0]
         a, b = self.cfg.window
         d = self.smooth_width
         w = jnp.where(p.mobile, jax.nn.sigmoid((x - a) / d) * jax.nn.sigmoid((b - x) / d), 0.0)
-        got, ref = self.fields(p), self.exact_at(x)
+        got, ref = self.fields(p), self.exact_at(x, t)
         total = 0.0
         for k in FIELDS:
             r = (got[k] - ref[k]) / self.scales[k]
@@ -175,9 +204,10 @@ def prepare(
     xs = np.linspace(*cfg.window, 4001)
     ex = st.exact_fields(cfg, xs, cfg.t_end)
     scales = {}
-    for k in FIELDS:
+    for k in FIELDS:  # a uniform window (a state at rest behind a reflected shock): its size
         rng = float(np.ptp(np.asarray(ex[k])))
-        scales[k] = rng if rng > 0 else 1.0
+        size = float(np.max(np.abs(np.asarray(ex[k]))))
+        scales[k] = rng if rng > 0 else (size if size > 0 else 1.0)
     if chunk is None:
         chunk = max(1, int(round(math.sqrt(n_steps))))
     rollout = Rollout(
@@ -226,24 +256,33 @@ def check(rollout: Rollout, carry: integrate.Carry) -> None:
         )
 
 
-# ---- parametrisation: alpha, beta >= 0 through a softplus -------------------------------
+# ---- parametrisation: every fitted parameter >= 0 through a softplus -------------------
 
 NAMES = ("alpha", "beta")
+FITTABLE = ("alpha", "beta", "wall_d", "wall_r0")
 
 
 def _softplus_inv(y: float) -> float:
     return float(y + math.log(-math.expm1(-y))) if y < 30 else float(y)
 
 
-def to_params(theta: jax.Array, base: Params) -> Params:
-    """Unconstrained theta -> Params with alpha, beta = softplus(theta) >= 0."""
+def to_params(theta: jax.Array, base: Params, names=NAMES, scale: dict | None = None) -> Params:
+    """Unconstrained theta -> Params with names[k] = scale_k softplus(theta_k) >= 0
+    (``scale``: a length per name, e.g. the spacing for ``wall_r0``; 1 by default)."""
     sp = jax.nn.softplus(theta)
-    return base._replace(alpha=sp[0], beta=sp[1])
+    scale = scale or {}
+    return base._replace(**{n: sp[k] * scale.get(n, 1.0) for k, n in enumerate(names)})
+
+
+def encode(values: dict, scale: dict | None = None) -> jax.Array:
+    """The theta of ``to_params`` for the values {name: value > 0} (names in that order)."""
+    scale = scale or {}
+    return jnp.array([_softplus_inv(v / scale.get(n, 1.0)) for n, v in values.items()])
 
 
 def from_params(alpha: float, beta: float) -> jax.Array:
     """The theta for given alpha, beta > 0."""
-    return jnp.array([_softplus_inv(alpha), _softplus_inv(beta)])
+    return encode({"alpha": alpha, "beta": beta})
 
 
 def fit(
@@ -251,27 +290,91 @@ def fit(
     *,
     alpha: float = 1.0,
     beta: float = 1.0,
+    start: dict | None = None,
     iterations: int = 20,
     optimizer: str = "lbfgs",
     learning_rate: float = 0.08,
+    tol: float = 0.0,
     progress=None,
 ) -> dict:
-    """Minimise ``rollout.loss`` over theta, with (alpha, beta) = softplus(theta) >= 0.
+    """Minimise ``rollout.loss`` over theta, each fitted parameter = scale softplus(theta).
 
-    ``optimizer="lbfgs"``: optax L-BFGS with its zoom line search (few iterations, each
-    may evaluate the loss several times); ``"adam"``: Adam at ``learning_rate``.
-    Returns ``params`` (final {alpha, beta}), ``loss``, ``history`` (loss and parameters
-    per iteration) and ``grad_norm`` (|d loss / d theta| at the end).
+    ``start``: the fitted parameters and their starting values, e.g. ``{"wall_d": 1.0}``
+    (names from ``FITTABLE``; default ``{"alpha": alpha, "beta": beta}``); the others stay
+    at ``rollout.base``.  ``optimizer="lbfgs"``: optax L-BFGS with its zoom line search
+    (few iterations, each may evaluate the loss several times); ``"adam"``: Adam at
+    ``learning_rate``.  ``tol`` > 0 stops early once an iteration lowers the loss by less
+    than ``tol`` times the loss.  Returns ``params`` (the final values), ``loss``,
+    ``history`` (loss and parameters per iteration), ``grad_norm`` (|d loss / d theta| at
+    the end) and ``iterations`` (those taken).
     """
-    for name, val in (("alpha", alpha), ("beta", beta)):
+    start = dict(start) if start is not None else {"alpha": alpha, "beta": beta}
+    for name, val in start.items():
+        if name not in FITTABLE:
+            raise ValueError(f"cannot fit {name!r}: choose from {', '.join(FITTABLE)}")
         if not val > 0:
             raise ValueError(f"the fit starts from {name} > 0, got {name}={val}")
     if optimizer not in ("lbfgs", "adam"):
         raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
-    base = rollout.base
+    base, names, scale = rollout.base, tuple(start), rollout.scale()
+    opt, step = _stepper(rollout, names, optimizer, learning_rate)
+
+    def values(th) -> dict:
+        p = to_params(th, base, names, scale)
+        return {n: float(getattr(p, n)) for n in names}
+
+    theta = encode(start, scale).astype(rollout.particles.x.dtype)
+    # optax's L-BFGS starts with weakly typed scalars that its first update makes strong:
+    # without this, the jitted step would compile twice (38 s each for the book's tube)
+    state = jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.result_type(x)), opt.init(theta))
+    history = []
+    for it in range(iterations):
+        now = values(theta)
+        new_theta, state, loss, g = step(theta, state)
+        history.append(
+            {"iteration": it, "loss": float(loss), **now, "grad_norm": float(jnp.linalg.norm(g))}
+        )
+        if not np.isfinite(float(loss)):
+            at = ", ".join(f"{n}={v:.4g}" for n, v in now.items())
+            raise integrate.SimulationError(
+                f"the loss is not finite at iteration {it} ({at}): the rollout overflowed, "
+                "blew up or ran out of steps"
+            )
+        theta = new_theta
+        if progress is not None:
+            progress(it + 1, iterations, float(loss))
+        if tol > 0 and it > 0 and history[-2]["loss"] - float(loss) < tol * abs(float(loss)):
+            break
+    final = values(theta)
+    if optimizer == "lbfgs":  # its line search kept the loss and gradient at theta
+        final_loss, g = (optax.tree_utils.tree_get(state, k) for k in ("value", "grad"))
+    else:  # one more step, its update dropped: the loss and gradient at theta, no compile
+        _, _, final_loss, g = step(theta, state)
+    history.append(
+        {
+            "iteration": len(history),
+            "loss": float(final_loss),
+            **final,
+            "grad_norm": float(jnp.linalg.norm(g)),
+        }
+    )
+    return {
+        "params": final,
+        "loss": float(final_loss),
+        "history": history,
+        "grad_norm": float(jnp.linalg.norm(g)),
+        "iterations": len(history) - 1,
+    }
+
+
+@functools.lru_cache(maxsize=8)
+def _stepper(rollout: Rollout, names: tuple, optimizer: str, learning_rate: float):
+    """The optimiser and its jitted step over theta, one per rollout and fitted names (so
+    that fits from several starts compile once)."""
+    base, scale = rollout.base, rollout.scale()
 
     def f(th):
-        return rollout.loss(to_params(th, base))
+        return rollout.loss(to_params(th, base, names, scale))
 
     if optimizer == "lbfgs":
         opt = optax.lbfgs()
@@ -292,57 +395,13 @@ def fit(
             upd, state = opt.update(g, state, th)
             return optax.apply_updates(th, upd), state, v, g
 
-    theta = from_params(alpha, beta).astype(rollout.particles.x.dtype)
-    # optax's L-BFGS starts with weakly typed scalars that its first update makes strong:
-    # without this, the jitted step would compile twice (38 s each for the book's tube)
-    state = jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.result_type(x)), opt.init(theta))
-    history = []
-    for it in range(iterations):
-        sp = jax.nn.softplus(theta)
-        new_theta, state, loss, g = step(theta, state)
-        history.append(
-            {
-                "iteration": it,
-                "loss": float(loss),
-                "alpha": float(sp[0]),
-                "beta": float(sp[1]),
-                "grad_norm": float(jnp.linalg.norm(g)),
-            }
-        )
-        if not np.isfinite(float(loss)):
-            raise integrate.SimulationError(
-                f"the loss is not finite at iteration {it} (alpha={float(sp[0]):.4g}, "
-                f"beta={float(sp[1]):.4g}): the rollout overflowed, blew up or ran out of steps"
-            )
-        theta = new_theta
-        if progress is not None:
-            progress(it + 1, iterations, float(loss))
-    sp = jax.nn.softplus(theta)
-    final = {"alpha": float(sp[0]), "beta": float(sp[1])}
-    if optimizer == "lbfgs":  # its line search kept the loss and gradient at theta
-        final_loss, g = (optax.tree_utils.tree_get(state, k) for k in ("value", "grad"))
-    else:  # one more step, its update dropped: the loss and gradient at theta, no compile
-        _, _, final_loss, g = step(theta, state)
-    history.append(
-        {
-            "iteration": iterations,
-            "loss": float(final_loss),
-            **final,
-            "grad_norm": float(jnp.linalg.norm(g)),
-        }
-    )
-    return {
-        "params": final,
-        "loss": float(final_loss),
-        "history": history,
-        "grad_norm": float(jnp.linalg.norm(g)),
-    }
+    return opt, step
 
 
-def _loss_of_ab(rollout: Rollout):
-    """The loss as a function of the array [alpha, beta]."""
+def _loss_of_ab(rollout: Rollout, names=NAMES):
+    """The loss as a function of the array of ``names``' values ([alpha, beta] by default)."""
     base = rollout.base
-    return lambda ab: rollout.loss(base._replace(alpha=ab[0], beta=ab[1]))
+    return lambda ab: rollout.loss(base._replace(**{n: ab[k] for k, n in enumerate(names)}))
 
 
 def _central_difference(fj, ab: jax.Array, eps: float) -> np.ndarray:
@@ -355,27 +414,35 @@ def _central_difference(fj, ab: jax.Array, eps: float) -> np.ndarray:
     return np.asarray(fd)
 
 
-def grad_check(rollout: Rollout, points: list[tuple[float, float]], eps: float = 1e-6) -> dict:
-    """Autodiff gradient of the loss w.r.t. (alpha, beta) against central differences.
+def grad_check(
+    rollout: Rollout, points: list[tuple[float, ...]], eps: float = 1e-6, names=NAMES
+) -> dict:
+    """Autodiff gradient of the loss w.r.t. ``names`` (alpha, beta) against central
+    differences, at each point (a tuple of values in the order of ``names``).
 
     The FD step is relative: d_k = eps * max(|p_k|, 1).  Returns ``max_rel_err`` over all
     points (max |AD - FD| over components, relative to |FD| at that point), ``eps`` and the
     per-point values.  Each point's rollout is checked first (finite, reached t_end, no
     overflow, e >= 0): the gradient of a blown-up run means nothing.
     """
-    f = _loss_of_ab(rollout)
+    f = _loss_of_ab(rollout, names)
     vg, fj = jax.jit(jax.value_and_grad(f)), jax.jit(f)
     base = rollout.base
-    final = jax.jit(lambda ab: rollout.final_carry(base._replace(alpha=ab[0], beta=ab[1])))
+    final = jax.jit(
+        lambda ab: rollout.final_carry(base._replace(**{n: ab[k] for k, n in enumerate(names)}))
+    )
     rows, worst = [], 0.0
-    for a, b in points:
-        ab = jnp.array([a, b], dtype=rollout.particles.x.dtype)
+    for point in points:
+        ab = jnp.array(point, dtype=rollout.particles.x.dtype)
         check(rollout, final(ab))
         g = np.asarray(vg(ab)[1])
         fd = _central_difference(fj, ab, eps)
         rel = float(np.max(np.abs(g - fd)) / max(np.linalg.norm(fd), 1e-300))
         worst = max(worst, rel)
-        rows.append({"alpha": a, "beta": b, "grad": g.tolist(), "fd": fd.tolist(), "rel_err": rel})
+        rows.append(
+            {**dict(zip(names, point, strict=True)), "grad": g.tolist(), "fd": fd.tolist(),
+             "rel_err": rel}
+        )  # fmt: skip
     return {"max_rel_err": worst, "eps": eps, "points": rows}
 
 
@@ -563,7 +630,134 @@ def calibrate(
     return summary
 
 
-# --- the wall-force strength D of eq. (12) ------------------------------------------------
+# --- the wall-force strength D of eq. (12) against an exact solution -----------------------
+
+WALL_STARTS = (0.5, 12.0)  # D: either side of the measured minimum (about 3.5 at r0 = spacing)
+# the reflected shock at twice the book's spacing (134 particles): each loss and gradient
+# is a 3 000-step rollout, about 0.8 s here, against about 4x that at the book's spacing
+WALL_PROBLEM = st.problem("wall", n_left=134)
+
+
+def calibrate_wall(
+    cfg: st.ShockTube | None = None,
+    *,
+    starts: tuple[float, ...] = WALL_STARTS,
+    fit_r0: bool = False,
+    fit_ab: bool = False,
+    iterations: int = 12,
+    optimizer: str = "lbfgs",
+    learning_rate: float = 0.3,
+    tol: float = 1e-7,
+    eps: float = 1e-6,
+    check: bool = True,
+    agree: float = 0.05,
+    out=None,
+    progress=None,
+) -> dict:
+    """Fit the Lennard-Jones wall's D (eq. 12) on the reflected shock, from several starts.
+
+    ``cfg``: a shock tube with ``wall="lj"`` (default: ``WALL_PROBLEM``), whose window
+    is the state at rest behind the reflected shock, exact by the Riemann problem of the
+    inflow against its mirror.  Each start D fits D (with ``fit_r0`` also r0, from the
+    spacing; with ``fit_ab`` also alpha, beta, from ``cfg``'s) by autodiff through the
+    whole rollout.  Returns the summary of ``jsph calibrate --wall --json``: per start
+    ``params_initial``, ``params_final``, ``loss_initial``, ``loss_final``, ``l1_initial``
+    and ``l1_final`` (forward runs), the first start's at the top level, ``grad_check``
+    (AD against central differences at every start, float64) and ``same_minimum``: whether
+    the final D agree within ``agree`` (relative), with their ``d_spread``.
+    """
+    t0 = time.perf_counter()
+    cfg = WALL_PROBLEM if cfg is None else cfg
+    if cfg.wall != "lj":
+        raise ValueError(
+            f"the wall calibration fits eq. (12)'s D: it needs wall='lj', got wall={cfg.wall!r}"
+        )
+    if len(starts) < 1 or not all(d > 0 for d in starts):
+        raise ValueError(f"starts must be one or more D > 0, got {starts}")
+    cfg.validate()
+    dx = cfg.length / cfg.counts()[0]
+    r0 = cfg.wall_r0 if cfg.wall_r0 is not None else dx
+    cfg = cfg.replace(wall_r0=r0)
+    if cfg.dt is None:
+        # A fixed step: the CFL step depends on D through eq. (12)'s rate, and the switches
+        # of its minimum between particles make the loss rough in D (measured: at 133
+        # particles the CFL loss wiggles by 0.3 % between D = 3 and 3.25, and its gradient
+        # keeps one sign from D = 0.5 to 14; with a fixed step it is smooth, one minimum
+        # near D = 3.7).  The step is the smallest the CFL rule took at the stiffest start.
+        stiff = st.run(cfg.replace(wall_d=max(starts) * 1.25))
+        n = math.ceil(cfg.t_end / stiff["dt_min"])
+        cfg = cfg.replace(dt=cfg.t_end / n)
+    rollout = prepare(cfg.replace(wall_d=max(starts)))
+    names = ("wall_d",) + (("wall_r0",) if fit_r0 else ()) + (("alpha", "beta") if fit_ab else ())
+    rows, finals = [], []
+    for d0 in starts:
+        start = {"wall_d": d0, "wall_r0": r0, "alpha": cfg.alpha, "beta": cfg.beta}
+        start = {n: start[n] for n in names}
+        res = fit(
+            rollout,
+            start=start,
+            iterations=iterations,
+            optimizer=optimizer,
+            learning_rate=learning_rate,
+            tol=tol,
+            progress=progress,
+        )
+        before = st.run(cfg.replace(**start))
+        after = st.run(cfg.replace(**res["params"]))
+        finals.append(after["final"])
+        rows.append(
+            {
+                "params_initial": start,
+                "params_final": res["params"],
+                "loss_initial": res["history"][0]["loss"],
+                "loss_final": res["loss"],
+                "l1_initial": before["l1"],
+                "l1_final": after["l1"],
+                "grad_norm_final": res["grad_norm"],
+                "iterations": res["iterations"],
+                "history": res["history"],
+            }
+        )
+    ds = [r["params_final"]["wall_d"] for r in rows]
+    spread = (max(ds) - min(ds)) / (sum(ds) / len(ds))
+    summary = {
+        "problem": {
+            "left": cfg.left,
+            "wall": cfg.wall,
+            "t_end": cfg.t_end,
+            "window": cfg.window,
+            "n_particles": cfg.counts()[0],
+            "spacing": dx,
+            "dt": cfg.dt,
+            "scan_steps": rollout.n_steps,
+        },
+        "fitted": list(names),
+        **{k: rows[0][k] for k in rows[0] if k != "history"},
+        "starts": [{k: v for k, v in r.items() if k != "history"} for r in rows],
+        "same_minimum": bool(spread <= agree),
+        "d_spread": spread,
+        "max_iterations": iterations,
+        "optimizer": optimizer,
+    }
+    if check:
+        points = [tuple(r["params_initial"][n] for n in names) for r in rows]
+        summary["grad_check"] = grad_check(rollout, points, eps=eps, names=names)
+    summary["wall_s"] = time.perf_counter() - t0
+    if out is not None:
+        import json
+        from pathlib import Path
+
+        from . import plot
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        hist = [r["history"] for r in rows]
+        (out / "wall_calibration_history.json").write_text(json.dumps(hist, indent=1))
+        summary["files"] = {"figure": str(plot.wall_fit(out, cfg, hist, finals))}
+    return summary
+
+
+# --- the wall-force strength D of eq. (12) on a box of gas at rest -----------------------
 
 
 @dataclass(frozen=True, eq=False)

@@ -139,7 +139,8 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--problem",
         metavar="NAME",
-        help="a standard problem: liu (default), toro1..toro5, noh, leblanc",
+        help="a standard problem: liu (default), toro1..toro5, noh, leblanc, wall (a shock "
+        "reflecting off a wall)",
     )
     p.add_argument("--gamma", type=float, help="ratio of specific heats (default 1.4)")
     p.add_argument("--length", type=float, help="length of each side of the tube (0.6)")
@@ -180,7 +181,19 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", choices=("book", "centred"), help="initial particle layout")
     _add_backend_option(p, "not with the switch, continuity density or conductivity")
     p.add_argument("--window", type=_floats(2), metavar="A,B", help="L1 window (-0.4,0.4)")
+    p.add_argument("--wall", nargs="?", const="lj", choices=("none", "lj", "dynamic"),
+                   help="a reflecting wall at x = 0 in place of the right side (with --problem "
+                   "wall: lj, the default there; dynamic; none); for calibrate, --wall alone "
+                   "fits the LJ wall's D")  # fmt: skip
+    p.add_argument("--wall-d", type=float, help="eq. (12) strength D of an lj wall (1)")
+    p.add_argument("--wall-r0", type=float, help="eq. (12) range r0 of an lj wall (spacing)")
     _add_run_options(p)
+
+
+def _on_off(text: str) -> bool:
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
+    return text == "on"
 
 
 def shock_tube_config(args: argparse.Namespace, base=None):
@@ -221,6 +234,9 @@ def shock_tube_config(args: argparse.Namespace, base=None):
         "energy_form",
         "layout",
         "window",
+        "wall",
+        "wall_d",
+        "wall_r0",
     ):
         val = getattr(args, name, None)
         if val is not None:
@@ -338,6 +354,8 @@ def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
             "l1",
             "energy_drift",
             "reallocations",
+            "crossed",
+            "leaked",
             "courant_max",
             "min_rho",
             "min_e",
@@ -366,11 +384,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", not args.float32)
     from . import calibrate as cal
 
-    cfg = shock_tube_config(args)
-    cfg.validate()
     for name in ("iterations",):
         if getattr(args, name) < 1:
             raise CliError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.wall not in (None, "none"):
+        return _calibrate_wall(args, cal)
+    cfg = shock_tube_config(args)
+    cfg.validate()
     bar = _calibration_progress(not args.quiet)
     try:
         res = cal.calibrate(
@@ -423,6 +443,62 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         + (" --book" if args.book else "")
         + (f" --preset {args.preset}" if getattr(args, "preset", None) else "")
     )
+    if args.json:
+        print(json.dumps(res))
+    return 0
+
+
+def _calibrate_wall(args: argparse.Namespace, cal) -> int:
+    """``jsph calibrate --wall``: D of eq. (12) on the reflected shock, from two starts."""
+    cfg = shock_tube_config(args, base=None if args.problem else cal.WALL_PROBLEM)
+    if cfg.wall != "lj":
+        raise CliError(f"--wall calibrates the LJ wall's D: got --wall {cfg.wall}")
+    cfg.validate()
+    starts = tuple(args.starts) if args.starts else cal.WALL_STARTS
+    bar = _calibration_progress(not args.quiet)
+    try:
+        res = cal.calibrate_wall(
+            cfg,
+            starts=starts,
+            fit_r0=args.fit_r0,
+            fit_ab=args.fit_ab,
+            iterations=args.iterations,
+            optimizer=args.optimizer,
+            learning_rate=args.lr,
+            eps=args.eps,
+            check=not args.no_grad_check,
+            out=args.out,
+            progress=bar,
+        )
+    finally:
+        bar.close()
+    pr = res["problem"]
+    print(
+        f"reflected shock: {pr['left']} onto an LJ wall at x = 0, {pr['n_particles']} particles, "
+        f"t = {pr['t_end']:g}, window {tuple(pr['window'])}; fitting {', '.join(res['fitted'])}"
+    )
+    print("| start D | final D | final r0 | loss before | loss after | L1 rho before | after |")
+    print("|---|---|---|---|---|---|---|")
+    for row in res["starts"]:
+        a, b = row["params_initial"], row["params_final"]
+        r0 = b.get("wall_r0", a.get("wall_r0", cfg.wall_r0))
+        print(
+            f"| {a['wall_d']:.4g} | {b['wall_d']:.4g} | {r0 if r0 is None else f'{r0:.4g}'} | "
+            f"{row['loss_initial']:.4g} | {row['loss_final']:.4g} | "
+            f"{row['l1_initial']['rho']:.5f} | {row['l1_final']['rho']:.5f} |"
+        )
+    print(
+        f"the starts end {'at the same D' if res['same_minimum'] else 'at different D'} "
+        f"(spread {100 * res['d_spread']:.1f} % of their mean)"
+    )
+    if "grad_check" in res:
+        g = res["grad_check"]
+        print(
+            f"gradient check: max relative error {g['max_rel_err']:.2e} at "
+            f"{len(g['points'])} points (central differences, eps={g['eps']:g})"
+        )
+    for kind, path in res.get("files", {}).items():
+        print(f"wrote {kind}: {path}")
     if args.json:
         print(json.dumps(res))
     return 0
@@ -499,7 +575,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 # pipe-shock-tube options that set a PipeShockTube field of the same name
 PIPE_OPTIONS = ("boundary", "scale", "radius", "kernel", "eta", "cfl", "alpha", "beta", "wall_d",
-                "t_end", "search")  # fmt: skip
+                "t_end", "search", "backstop")  # fmt: skip
 
 
 def cmd_pipe_shock_tube(args: argparse.Namespace, cfg=None) -> int:
@@ -540,13 +616,11 @@ def cmd_pipe_shock_tube(args: argparse.Namespace, cfg=None) -> int:
         + ")"
     )
     print(
-        f"leaked through the wall: {res['leaked']} particles"
-        + (
-            f" ({res['reflections']} crossings turned back by reflection)"
-            if res["reflections"]
-            else ""
-        )
-    )
+        f"through a wall in a step, before any backstop: {res['crossed']} particles; "
+        f"outside at a step's end (leaked): {res['leaked']}"
+        + (f"; {res['reflections']} crossings put back by the backstop" if cfg.backstop else
+           "; backstop off")
+    )  # fmt: skip
     rows = ["| field | L1 core (r < R/2) | L1 all | L1 1D, same resolution | core / 1D |"]
     rows.append("|---|---|---|---|---|")
     for k in ("rho", "v", "p", "e"):
@@ -898,6 +972,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--beta", type=float, help="artificial viscosity beta (1)")
     p.add_argument("--wall-d", type=float, help="eq. (12) strength D (1)")
     p.add_argument("--t-end", type=float, help="end time (0.2)")
+    p.add_argument("--backstop", type=_on_off, metavar="on|off",
+                   help="put back particles that cross the end planes (and r = R with ghost "
+                   "walls) and count them (on); off: nothing does, the leak shows")  # fmt: skip
     p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
     _add_restart_option(p)
@@ -991,6 +1068,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eps", type=float, default=1e-6, help="FD step of the gradient check")
     p.add_argument("--no-heldout", action="store_true", help="skip the held-out problems")
     p.add_argument("--no-grad-check", action="store_true", help="skip the gradient check")
+    p.add_argument("--starts", type=_floats(), metavar="D1,D2,...",
+                   help="with --wall: the starting D of each fit (0.5,12)")  # fmt: skip
+    p.add_argument("--fit-r0", action="store_true", help="with --wall: fit r0 with D")
+    p.add_argument("--fit-ab", action="store_true", help="with --wall: fit alpha, beta with D")
     p.set_defaults(func=cmd_calibrate)
     p = sub.add_parser("sweep", help="L1 over an (alpha, beta) grid in one vmap call")
     _add_shock_tube_options(p)

@@ -76,7 +76,10 @@ class Carry(NamedTuple):
     bad_t: Array  # the time at the start of that step
     courant_max: Array  # largest dt / (Courant-1 limit) of a step taken
     dt_min: Array  # smallest dt taken
-    crossed: Array  # [N] bool, sticky: the particle has been beyond a wall surface
+    crossed: Array  # [N] bool, sticky: the particle has been beyond a wall surface at a
+    # step's end, after the backstop (reflecting walls) acted: a leak
+    through: Array  # [N] bool, sticky: the particle went beyond a wall surface in a step,
+    # before any backstop acted: the wall model itself let it through
     reflections: Array  # crossings turned back by reflecting walls
 
 
@@ -331,10 +334,13 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         n_cols = cols_v(_pad(n_rows, n), velocity=False)
         kappa = physics.curvature(pairs, m_cols, rc, n_cols, cols(h), scene.dim)
         acc = acc + physics.surface_tension_acceleration(kappa, n_rows, rho[:nr], params.sigma)
+    omega = None
     if walls is not None and walls.lj:
         wall_pair = pairs.listed & physics.gather(cols(p.kind == bd.WALL), pairs.j)
-        acc = acc + bd.lj_acceleration(
-            pairs.dx, pairs.r, wall_pair, params.wall_d, params.wall_r0, walls.n1, walls.n2
+        lj = (params.wall_d, params.wall_r0, walls.n1, walls.n2)
+        acc = acc + bd.lj_acceleration(pairs.dx, pairs.r, wall_pair, *lj)
+        omega = bd.lj_frequency(
+            pairs.dx, pairs.r, physics.relative_velocity(pairs, va), wall_pair, *lj
         )
     if scene.drive is not None:  # an imposed -grad p: G / rho_a on every particle
         acc = acc + jnp.asarray(scene.drive, acc.dtype) / rho[:nr, None]
@@ -344,7 +350,9 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     c_dt = c
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
         c_dt = jnp.maximum(c, jnp.sqrt(jnp.maximum(pres, 0.0) / rho))
-    limit = _dt_limit(scene, h[:nr], c_dt[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta)
+    limit = _dt_limit(
+        scene, h[:nr], c_dt[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta, omega
+    )
     if scene.laminar or scene.surface_tension:
         hmin = jnp.min(jnp.where(p.mobile[:nr], h[:nr], jnp.inf))
     if scene.laminar:  # explicit viscous diffusion: dt <= h^2 / (8 nu)
@@ -602,7 +610,7 @@ def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa,
 
 
 def _row_rates(scene: Scene, p: Particles, params: Params, idx, m_pts: int, include, h, c,
-               acc, mu_max, alpha):  # fmt: skip
+               acc, mu_max, alpha, omega=None):  # fmt: skip
     """What the blocked and the compiled forces finish with alike: the list's mask (their
     pair geometry is not kept), dv/dt with gravity, the stability limit and the next dt."""
     nr = idx.shape[0]
@@ -611,7 +619,7 @@ def _row_rates(scene: Scene, p: Particles, params: Params, idx, m_pts: int, incl
     lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
     dv = _accelerations(scene, p, acc)
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha,
-                      params.beta)  # fmt: skip
+                      params.beta, omega)  # fmt: skip
     return lite, dv, limit, _dt_rule(scene, limit)
 
 
@@ -677,9 +685,10 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
         acc = physics.momentum_rate(pairs, m_cols, t_ab)
         if kind_wall is not None:
             wall_pair = pairs.listed & physics.gather(kind_wall, pairs.j)
-            acc = acc + bd.lj_acceleration(
-                pairs.dx, pairs.r, wall_pair, params.wall_d, params.wall_r0, walls.n1, walls.n2
-            )
+            lj = (params.wall_d, params.wall_r0, walls.n1, walls.n2)
+            acc = acc + bd.lj_acceleration(pairs.dx, pairs.r, wall_pair, *lj)
+            dv_ab = physics.relative_velocity(pairs, va)
+            extra["omega"] = bd.lj_frequency(pairs.dx, pairs.r, dv_ab, wall_pair, *lj)
         t_e = t_ab
         if scene.energy_form == "own":
             t_e = physics.own_pressure_term(pairs, t_ab, pc, rc)
@@ -697,7 +706,7 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
         alpha = p.av[:nr]
         dav = _switch_rate(p, extra["div"], rho, h, c, params)
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, m_pts, include, h, c, acc,
-                                          mu_max, alpha)  # fmt: skip
+                                          mu_max, alpha, extra.get("omega"))  # fmt: skip
     return (lite, None, pres, rho, h, dv, dt_rule, limit, dav, None, None, None, terms, pc, rc)
 
 
@@ -764,13 +773,17 @@ def evaluate(scene: Scene, search, p: Particles, nbrs, params: Params):
     return p._replace(rho=f.rho, h=f.h, dv=f.dv, de=de, drho=drho), nbrs, f.dt_rule
 
 
-def _dt_limit(scene, h, c, mu_max, dv, mob, alpha, beta) -> Array:
-    """Monaghan's limit min(h/(c + 1.2(alpha c + beta mu_max)), sqrt(h/|a|)); CFL x it is dt."""
+def _dt_limit(scene, h, c, mu_max, dv, mob, alpha, beta, omega=None) -> Array:
+    """Monaghan's limit min(h/(c + 1.2(alpha c + beta mu_max)), sqrt(h/|a|)), and with
+    Lennard-Jones walls 1/omega (``boundaries.lj_frequency``); CFL x it is dt."""
     sig = c + 1.2 * (alpha * c + beta * mu_max) if scene.viscosity else c
     dt_c = jnp.where(mob, h / jnp.maximum(sig, 1e-30), jnp.inf)
     acc2 = jnp.maximum(jnp.sum(dv * dv, axis=-1), 1e-60)  # no sqrt at 0: finite gradients
     dt_f = jnp.where(mob, (h * h / acc2) ** 0.25, jnp.inf)
-    return jnp.minimum(jnp.min(dt_c), jnp.min(dt_f))
+    limit = jnp.minimum(jnp.min(dt_c), jnp.min(dt_f))
+    if omega is not None:
+        limit = jnp.minimum(limit, jnp.min(jnp.where(mob, 1.0 / omega, jnp.inf)))
+    return limit
 
 
 def _first_bad(p: Particles) -> tuple[Array, Array, Array]:
@@ -836,6 +849,7 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
         if scene.switch:
             q = q._replace(av=jnp.clip(p.av + dt * f.dav, params.alpha_min, params.alpha))
         reflections = carry.reflections
+        through = carry.through | (active & _beyond(scene, q))
         if scene.walls is not None and scene.walls.reflect:  # a non-empty tuple
             fluid = q.mobile & (q.kind == bd.FLUID)
             rx, rv, k = bd.reflect_back(scene.walls, q.x, q.v, fluid)
@@ -860,6 +874,7 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
             courant_max=jnp.maximum(carry.courant_max, courant),
             dt_min=jnp.where(active, jnp.minimum(carry.dt_min, dt), carry.dt_min),
             crossed=carry.crossed | _beyond(scene, q),
+            through=through,
             reflections=reflections,
         )
 
@@ -917,6 +932,7 @@ def start_carry(scene: Scene, search, particles: Particles, nbrs, params: Params
         **_no_failure(dtype),
         dt_min=jnp.asarray(jnp.inf, dtype),
         crossed=_beyond(scene, q),
+        through=_beyond(scene, q),
         reflections=jnp.asarray(0, jnp.int32),
     )
 
@@ -996,6 +1012,8 @@ class RunResult(NamedTuple):
     reallocations: int
     leaked: int = 0  # fluid particles that were beyond a wall surface at some step's end
     reflections: int = 0  # wall crossings turned back by reflecting (ghost) walls
+    crossed: int = 0  # fluid particles the wall model let through in some step, counted
+    # before the backstop (reflecting walls) put them back: 0 means the walls held
     rebuilds: int = 0  # neighbour-list rebuilds (2D/3D lists; the 1D list rebuilds every step)
     courant_max: float = 0.0  # largest dt / stability limit of a step taken (CFL runs: ~cfl)
     search: str = ""  # the neighbour search that ran (``neighbours.describe``)
@@ -1003,7 +1021,7 @@ class RunResult(NamedTuple):
 
     def speed(self, n: int) -> dict:
         """steps, compile_s, wall_s, s_per_step, particle_steps_per_s (n particles), leaked,
-        search, backend."""
+        crossed, reflections, search, backend."""
         return {
             "steps": self.steps,
             "compile_s": self.compile_s,
@@ -1011,6 +1029,8 @@ class RunResult(NamedTuple):
             "s_per_step": self.wall_s / max(self.steps, 1),
             "particle_steps_per_s": n * self.steps / max(self.wall_s, 1e-12),
             "leaked": self.leaked,
+            "crossed": self.crossed,
+            "reflections": self.reflections,
             "search": self.search,
             "backend": self.backend,
         }
@@ -1073,6 +1093,7 @@ def state_of(carry: Carry) -> dict:
     p = carry.particles
     out = {k: np.asarray(getattr(p, k)) for k in ("rho", "h", "dv", "de", "drho")}
     out["crossed"] = np.asarray(carry.crossed)
+    out["through"] = np.asarray(carry.through)
     if p.av is not None:
         out["av"] = np.asarray(p.av)
     if p.phase is not None:
@@ -1122,6 +1143,7 @@ def restore(scene: Scene, search, state: dict, params: Params, t_end: float) -> 
         **_no_failure(dtype),
         dt_min=jnp.asarray(state["dt_min"], dtype),
         crossed=jnp.asarray(state["crossed"], bool),
+        through=jnp.asarray(state.get("through", state["crossed"]), bool),  # older files
         reflections=jnp.asarray(state["reflections"], jnp.int32),
     )
 
@@ -1314,6 +1336,7 @@ def run(
         dt_min=float(carry.dt_min),
         reallocations=reallocations,
         leaked=int(np.sum(np.asarray(carry.crossed))),
+        crossed=int(np.sum(np.asarray(carry.through))),
         reflections=int(carry.reflections),
         rebuilds=rebuilds,
         courant_max=courant,

@@ -17,7 +17,7 @@ Layout of ``<out>/<name>.h5`` (all particles, all saved frames; N is fixed over 
     /v3       [F, N, 3]   velocities padded likewise
     /state/   raw leap-frog state per frame, for ``--restart`` (see ``read_state``):
               rho, h [F, N] (the carried values, not re-summed), dv [F, N, d], de, drho,
-              crossed [F, N]; dt_next, steps, dt_min, reflections [F]
+              crossed, through [F, N]; dt_next, steps, dt_min, reflections [F]
     attrs     ``config`` (JSON, written first), ``summary`` (JSON of the run's measured
               numbers, written when the run completes)
 

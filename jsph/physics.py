@@ -78,6 +78,11 @@ def gather(a: Array, j: Array) -> Array:
     return jnp.take(a, j, axis=0, mode="fill", fill_value=0)
 
 
+def relative_velocity(pairs: Pairs, v: Array) -> Array:
+    """v_ab = v_a - v_b per pair, [R, K, d]."""
+    return rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+
+
 def _sum(q: Array, mask: Array) -> Array:
     """Sum a pair quantity over the neighbour axis, ignoring empty slots."""
     m = mask if q.ndim == mask.ndim else mask[..., None]
@@ -125,7 +130,7 @@ def summation_density(pairs: Pairs, m: Array, h: Array, kernel: Kernel, dim: int
 
 def continuity_rate(pairs: Pairs, m: Array, v: Array) -> Array:
     """drho_a/dt = sum_b m_b v_ab . grad_a W_ab.  # eq. (7) continuity density"""
-    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    vab = relative_velocity(pairs, v)
     return _sum(gather(m, pairs.j) * jnp.sum(vab * pairs.dw, axis=-1), pairs.mask)
 
 
@@ -145,7 +150,7 @@ def viscosity(
     with c_ab, rho_ab the pair means.  With per-particle coefficients ``av`` (a viscosity
     switch), alpha_ab = (av_a + av_b)/2 and beta_ab = beta alpha_ab / alpha.
     """
-    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    vab = relative_velocity(pairs, v)
     vx = jnp.sum(vab * pairs.dx, axis=-1)
     phi = pairs.h * vx / (pairs.r**2 + (params.eps * pairs.h) ** 2)  # eq. (10)
     cab = 0.5 * (rows(c, pairs)[:, None] + gather(c, pairs.j))
@@ -171,7 +176,7 @@ def energy_rate(pairs: Pairs, m: Array, t_ab: Array, v: Array) -> Array:
     With Pi_ab in the bracket this is the viscous heating that matches eq. (11), so the total
     energy sum_a m_a (v_a^2 / 2 + e_a) is conserved by the semi-discrete equations.
     """
-    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    vab = relative_velocity(pairs, v)
     return 0.5 * _sum(gather(m, pairs.j) * t_ab * jnp.sum(vab * pairs.dw, axis=-1), pairs.mask)
 
 
@@ -187,7 +192,7 @@ def laminar_viscosity(pairs: Pairs, m: Array, rho: Array, v: Array, nu: Array) -
     dv_a/dt += sum_b m_b (mu_a + mu_b) / (rho_a rho_b) x_ab . grad_a W_ab v_ab
                / (r_ab^2 + 0.01 h_ab^2),  with mu = rho nu.
     """
-    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    vab = relative_velocity(pairs, v)
     ra, rb = rows(rho, pairs)[:, None], gather(rho, pairs.j)
     rb = jnp.where(pairs.mask, rb, 1.0)
     coef = gather(m, pairs.j) * nu * (ra + rb) / (ra * rb) * _laplacian_weight(pairs)
@@ -229,7 +234,7 @@ def interface_continuity_rate(pairs: Pairs, m: Array, rho: Array, v: Array) -> A
     rho_a sum_b V_b v_ab . grad_a W_ab instead, steam and water at rest (1000 : 1) gained
     kinetic energy exponentially from t = 0.1 s, and halving dt did not change the rate.
     """
-    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    vab = relative_velocity(pairs, v)
     ra, rb = rows(rho, pairs)[:, None], _nz(gather(rho, pairs.j), pairs)
     va, vb = rows(m, pairs) / rows(rho, pairs), gather(m, pairs.j) / rb
     q = (va[:, None] ** 2 + vb**2) * rb / (ra + rb) * jnp.sum(vab * pairs.dw, axis=-1)
@@ -446,7 +451,7 @@ def grad_h_energy_rate(pairs: Pairs, gh: GradH, m: Array, q: Array, pi: Array, v
     """de_a/dt = q_a sum_b m_b v_ab . grad_a W(h_a)
     + 1/2 sum_b m_b Pi_ab v_ab . (grad_a W(h_a) + grad_a W(h_b)) / 2,  q = P / (Omega rho^2)
     (eq. 8 with variable h; with ``grad_h_momentum_rate`` the total energy is conserved)."""
-    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    vab = relative_velocity(pairs, v)
     mb = gather(m, pairs.j)
     own = rows(q, pairs) * _sum(mb * jnp.sum(vab * gh.dw_a, axis=-1), pairs.mask)
     visc = 0.25 * _sum(mb * pi * jnp.sum(vab * (gh.dw_a + gh.dw_b), axis=-1), pairs.mask)
@@ -462,7 +467,7 @@ def interface_viscosity(pairs: Pairs, m: Array, rho: Array, v: Array, mu: Array)
     With one fluid and equal volumes it is Morris's term (``laminar_viscosity``).  The
     harmonic mean keeps the shear stress continuous across an interface.
     """
-    vab = rows(v, pairs)[:, None, :] - gather(v, pairs.j)
+    vab = relative_velocity(pairs, v)
     ra, rb = rows(rho, pairs), _nz(gather(rho, pairs.j), pairs)
     va, vb = rows(m, pairs) / ra, gather(m, pairs.j) / rb
     mua, mub = rows(mu, pairs)[:, None], gather(mu, pairs.j)

@@ -75,6 +75,33 @@ def loss_curve(out, history: list[dict], name: str = "calibration_loss") -> Path
     return path
 
 
+def wall_fit(
+    out, cfg, histories: list[list[dict]], finals: list[dict], name: str = "wall_calibration"
+) -> Path:
+    """The wall fits from each start: loss and D against iteration, and the density of the
+    final runs near the wall against the exact reflected state."""
+    out = Path(out)
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8), constrained_layout=True)
+    for hist, fin in zip(histories, finals, strict=True):
+        it = [h["iteration"] for h in hist]
+        label = f"from D={hist[0]['wall_d']:.3g}"
+        ax[0].semilogy(it, [h["loss"] for h in hist], "o-", ms=3, label=label)
+        ax[1].semilogy(it, [h["wall_d"] for h in hist], "o-", ms=3, label=label)
+        x, mob = fin["x"][:, 0], fin["mobile"]
+        ax[2].plot(x[mob], fin["rho"][mob], ".", ms=3, label=f"{label}: D={hist[-1]['wall_d']:.3g}")
+    xs = np.linspace(cfg.window[0], 0.0, 400)
+    ax[2].plot(xs, np.asarray(cfg.exact_fields(xs, cfg.t_end)["rho"]), "k-", lw=1, label="exact")
+    ax[2].set(xlim=(cfg.window[0], 0.0), xlabel="x", ylabel="ρ", title="density at the wall")
+    ax[0].set(xlabel="iteration", ylabel="loss", title="calibration loss")
+    ax[1].set(xlabel="iteration", ylabel="D", title="wall strength D, eq. (12)")
+    for a in ax:
+        a.legend(fontsize=8)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def before_after(out, cfg, before: dict, after: dict, name: str = "calibration_profiles") -> Path:
     """Profiles before and after calibration, against the exact solution."""
     out = Path(out)

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from jsph import boundaries as bd
-from jsph import integrate
+from jsph import cli, integrate
 from jsph.scenes import box
 from jsph.scenes import pipe_shock_tube as pst
+from jsph.scenes import shock_tube as st
 
 
 def test_lj_force_is_eq_12():
@@ -101,6 +102,70 @@ def test_gas_at_rest_stays_at_rest_in_a_box(boundary, vmax):
     assert res.leaked == 0
 
 
+def test_lj_frequency_is_the_force_stiffness_and_the_closing_rate():
+    d, r0 = 2.0, 0.01
+    r = jnp.array([[0.008, 0.015, 0.009]])
+    dx = r[..., None]  # 1D pairs, x_a - x_b = r
+    wall = jnp.array([[True, True, False]])
+
+    def mag(rr):  # |f| of eq. (12)
+        return d * ((r0 / rr) ** 12 - (r0 / rr) ** 4) / rr
+
+    stiffness = -float(jax.grad(mag)(0.008))
+    at_rest = bd.lj_frequency(dx, r, jnp.zeros((1, 3, 1)), wall, d, r0, 12, 4)
+    assert float(at_rest[0]) == pytest.approx(np.sqrt(stiffness), rel=1e-12)
+    # the pair at 1.5 r0 (no force yet) closing at speed 3: rate n1 w / r0 = 3600 > 2 350
+    closing = jnp.array([[[0.0], [-3.0], [0.0]]])
+    w = bd.lj_frequency(dx, r, closing, wall, d, r0, 12, 4)
+    assert float(w[0]) == pytest.approx(12 * 3.0 / r0, rel=1e-12) and float(w[0]) > np.sqrt(
+        stiffness
+    )
+
+
+def test_reflected_shock_on_an_lj_wall_holds_and_matches_the_exact_state():
+    """Gas at speed 1 onto an LJ wall: comes to rest behind the reflected shock, none through."""
+    res = st.run(st.problem("wall"))
+    assert res["crossed"] == 0 and res["leaked"] == 0
+    # measured: L1 rho 0.0115, v 3.7e-5 (the mirror-image wall: 0.0047, 1.4e-5)
+    assert res["l1"]["rho"] < 0.02 and res["l1"]["v"] < 1e-3
+
+
+def test_a_leak_through_a_dynamic_wall_is_counted():
+    """The dynamic wall lets the reflected shock's gas through: the frames show particles
+    beyond x = 0, and ``crossed`` counts at least as many (measured: 9)."""
+    res = st.run(st.problem("wall", wall="dynamic"))
+    seen = max(int(np.sum((f["x"][:, 0] > 0) & f["mobile"])) for f in res["frames"])
+    assert seen > 0 and res["crossed"] >= seen and res["leaked"] >= seen
+
+
+def test_wall_options_are_checked_before_compiling():
+    with pytest.raises(ValueError, match="layout='centred'"):
+        st.problem("wall", layout="book").validate()
+    with pytest.raises(ValueError, match="end at or before 0"):
+        st.problem("wall", window=(-0.1, 0.1)).validate()
+    with pytest.raises(ValueError, match="wall must be one of"):
+        st.problem("wall", wall="ghost").validate()
+
+
+def test_backstop_crossings_are_counted_before_the_reflection():
+    """Ghost walls in a pipe of gas at rest: the backstop puts back what crosses r = R
+    (leaked 0), and ``crossed`` counts those particles before it acted (measured: 84)."""
+    cfg = pst.PipeShockTube(left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0), n_fluid=1000,
+                            length=0.1, window=(-0.05, 0.05), t_end=0.02)  # fmt: skip
+    scene, p, params, search = pst.build(cfg)
+    res = integrate.run(scene, p, params, t_end=cfg.t_end, search=search)
+    assert res.leaked == 0 and res.reflections > 0
+    assert 0 < res.crossed <= res.reflections
+
+
+def test_pipe_backstop_off_reflects_nothing():
+    args = cli.build_parser().parse_args(["pipe-shock-tube", "--backstop", "off"])
+    assert args.backstop is False
+    cfg = pst.PipeShockTube(n_fluid=500, length=0.05, window=(-0.04, 0.04), backstop=args.backstop)
+    assert pst.build(cfg)[0].walls.reflect == ()
+    assert pst.build(cfg.replace(backstop=True))[0].walls.reflect == (0, 1, 2)
+
+
 def test_leak_is_counted_when_the_wall_has_no_force():
     scene, p, params, search = box.build(dim=2, n=16, boundary="lj", wall_d=0.0)
     p = p._replace(v=jnp.where(p.mobile[:, None], jnp.asarray([1.0, 0.0]), 0.0))  # flow at x = 1
@@ -150,6 +215,10 @@ def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
     speeds = [np.abs(f["v"][f["mobile"]]).max() for f in res.frames]
     assert max(speeds) < vmax
     assert res.leaked == 0
+    # without ghosts nothing reflects at r = R, so these walls hold by themselves (measured
+    # 0); ghost walls let 452 particles through, which their backstop puts back
+    if "ghost" not in boundary:
+        assert res.crossed == 0
 
 
 @pytest.mark.slow

@@ -127,6 +127,36 @@ def test_cli_calibrate_json(tmp_path):
 
 
 @pytest.mark.slow
+def test_cli_calibrate_wall_json(tmp_path):
+    """D of the LJ wall fitted against the exact reflected shock, from two starts (a small
+    tube: 67 particles to t = 0.05, the window the 0.03 behind the wall)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "jsph", "calibrate", "--wall", "--n-left", "67", "--t-end",
+         "0.05", "--window=-0.03,0", "--iterations", "3", "--quiet", "--json", "--out",
+         str(tmp_path)],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("params_initial", "params_final", "loss_initial", "loss_final", "l1_initial",
+                "l1_final", "grad_check", "starts", "same_minimum", "d_spread"):  # fmt: skip
+        assert key in s, key
+    assert [row["params_initial"]["wall_d"] for row in s["starts"]] == list(cal.WALL_STARTS)
+    for row in s["starts"]:
+        assert row["loss_final"] < row["loss_initial"]
+        assert set(row["l1_final"]) == {"rho", "v", "p", "e"}
+    assert s["grad_check"]["max_rel_err"] <= 1e-5 and len(s["grad_check"]["points"]) == 2
+    assert (tmp_path / "wall_calibration.png").exists()
+
+
+def test_wall_calibration_refuses_a_wall_without_d():
+    with pytest.raises(ValueError, match="wall='lj'"):
+        cal.calibrate_wall(st.problem("wall", wall="dynamic"))
+    with pytest.raises(ValueError, match="D > 0"):
+        cal.calibrate_wall(starts=(0.0, 1.0))
+
+
+@pytest.mark.slow
 def test_wall_strength_gradient_matches_finite_differences_and_fit_improves():
     wr = cal.prepare_walls(n=10, t_end=0.05, wall_d=0.3)
     chk = cal.wall_grad_check(wr, 0.3, eps=1e-6)

@@ -68,6 +68,11 @@ class PipeShockTube:
     left, right, gamma, length, t_end, window : the problem (as ``ShockTube``).
     kernel, eta, alpha, beta, eps, cfl : the scheme; h = eta (m / rho)^(1/3), adaptive.
     wall_d, wall_r0 : eq. (12) strength D and range r0 (r0 in units of the left spacing).
+    backstop : True (the default): particles that cross the end planes (and, with ghost
+        walls, r = R) in a step are put back by specular reflection and counted
+        (``reflections``); False: nothing puts them back, so ``leaked`` counts what the
+        wall model let out.  Either way ``crossed`` counts the particles that went beyond a
+        wall surface before any backstop acted: a wall model holds with ``crossed`` 0.
     skin : neighbour-list skin in units of the largest h.
     native : jsph's compiled neighbour search (``GridNeighbours(native=True)``: the same
         lists, a rebuild about 15x faster), and with ghost walls alone the compiled pair
@@ -98,6 +103,7 @@ class PipeShockTube:
     dtype: str = "float64"
     native: bool | None = None
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
+    backstop: bool = True
 
     def reference(self) -> st.ShockTube:
         """The 1D Riemann problem of this tube, on the same window (for exact profiles)."""
@@ -296,7 +302,7 @@ def build(cfg: PipeShockTube):
         ghost=ghost,
         ghost_capacity=cap if ghost else 0,
         ghost_reach=search_reach if ghost else 0.0,
-        reflect=(0, 1, 2) if ghost else (1, 2),
+        reflect=((0, 1, 2) if ghost else (1, 2)) if cfg.backstop else (),
     )
     scene = Scene(
         dim=3,
@@ -459,7 +465,9 @@ def run(
         "s_per_step": res.wall_s / max(res.steps, 1),
         "particle_steps_per_s": n_mob * res.steps / max(res.wall_s, 1e-12),
         "leaked": res.leaked,
+        "crossed": res.crossed,
         "reflections": res.reflections,
+        "backstop": cfg.backstop,
         "rebuilds": res.rebuilds,
         "reallocations": res.reallocations,
         "dtype": cfg.dtype,

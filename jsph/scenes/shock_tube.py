@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import exact, integrate, kernels
+from ..boundaries import FLUID, WALL, Plane, Walls
 from ..eos import IdealGas
 from ..scene import DENSITY_FORMS, Scene
 from ..state import Params, Particles
@@ -44,6 +45,7 @@ FIELDS = ("rho", "v", "p", "e")
 ENDS = ("free", "fixed")
 LAYOUTS = ("book", "centred")
 ENERGY_FORMS = ("symmetric", "own")
+WALLS = ("none", "lj", "dynamic")
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,15 @@ class ShockTube:
         takes them wherever they cover the scheme and build here (a C++ compiler present),
         XLA's path otherwise; the two give the same results (to round-off) and the result's
         ``backend`` says which ran.
+    wall, wall_d, wall_r0 : ``"none"`` (the default: the two states meet at x = 0) or a
+        reflecting wall at x = 0 in place of the right side, onto which the left state
+        streams (the reflected-shock problem; ``right`` is then not used): ``"lj"``, two
+        layers of wall particles continuing the lattice beyond x = 0 that repel the gas by
+        eq. (12) with strength ``wall_d`` and range ``wall_r0`` (None: the spacing), or
+        ``"dynamic"``, layers as deep as the kernel support whose density and pressure
+        evolve like the gas's.  The exact solution is that of the Riemann problem of the
+        left state against its mirror image (rho, -u, p), whose star state (u* = 0) is the
+        gas brought to rest behind the reflected shock.
     """
 
     left: tuple[float, float, float] = (1.0, 0.0, 1.0)
@@ -106,6 +117,16 @@ class ShockTube:
     window: tuple[float, float] = (-0.4, 0.4)
     dtype: str = "float64"
     native: bool | None = None
+    wall: str = "none"
+    wall_d: float = 1.0
+    wall_r0: float | None = None
+
+    def riemann(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """The left and right states of the exact solution (a wall: the left's mirror)."""
+        if self.wall == "none":
+            return self.left, self.right
+        rho, u, p = self.left
+        return self.left, (rho, -u, p)
 
     def exact_fields(self, x, t: float) -> dict:
         """rho, v, p, e of the exact solution at positions x, time t (``exact_fields``)."""
@@ -119,8 +140,11 @@ class ShockTube:
         return dataclasses.replace(self, **changes)
 
     def counts(self) -> tuple[int, int]:
+        """Gas particles on the left and on the right (none there with a wall)."""
         default = max(1, round(320 * self.resolution * self.length / 0.6))  # the book's dx
         nl = self.n_left if self.n_left is not None else default
+        if self.wall != "none":
+            return nl, 0
         if self.n_right is not None:
             nr = self.n_right
         else:
@@ -129,7 +153,7 @@ class ShockTube:
 
     def validate(self) -> None:
         """Reject bad input with a message naming the field and value (before compiling)."""
-        for side, s in (("left", self.left), ("right", self.right)):
+        for side, s in (("left", self.left), ("right", self.riemann()[1])):
             if len(s) != 3:
                 raise ValueError(f"--{side} needs three values RHO,U,P, got {s!r}")
             rho, u, p = s
@@ -145,7 +169,7 @@ class ShockTube:
             raise ValueError(f"resolution must be >= 1, got {self.resolution}")
         nl, nr = self.counts()
         for side, n in (("left", nl), ("right", nr)):
-            if n < 1:
+            if n < 1 and not (side == "right" and self.wall != "none"):
                 raise ValueError(f"the {side} side is empty: n_{side}={n}")
         if not self.length > 0:
             raise ValueError(f"length must be positive, got {self.length}")
@@ -182,6 +206,27 @@ class ShockTube:
             raise ValueError(f"window must be A,B with A < B, got {self.window}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be float32 or float64, got {self.dtype!r}")
+        if self.wall not in WALLS:
+            raise ValueError(f"wall must be one of {WALLS}, got {self.wall!r}")
+        if self.wall != "none":
+            if self.layout != "centred":
+                raise ValueError(
+                    f"a wall needs layout='centred' (the last particle half a spacing from "
+                    f"the wall at x = 0), got layout={self.layout!r}"
+                )
+            if self.ends != "free":
+                raise ValueError(
+                    f"a wall needs ends='free' (the gas streams away from the left end, "
+                    f"a frozen layer there would tear from it), got ends={self.ends!r}"
+                )
+            if not (math.isfinite(self.wall_d) and self.wall_d >= 0):
+                raise ValueError(f"wall_d must be >= 0, got wall_d={self.wall_d}")
+            if self.wall_r0 is not None and not self.wall_r0 > 0:
+                raise ValueError(f"wall_r0 must be positive, got wall_r0={self.wall_r0}")
+            if self.window[1] > 0:
+                raise ValueError(
+                    f"with a wall at x = 0 the window must end at or before 0, got {self.window}"
+                )
 
 
 # Standard Riemann problems, to combine with any scheme.  Toro (2009), Riemann Solvers and
@@ -212,6 +257,18 @@ PROBLEMS: dict[str, dict] = {
         t_end=0.6,
         window=(-0.4, 0.4),
         length=1.2,  # the inflow ends move in by 0.6
+    ),
+    # the reflected shock: gas streaming at speed 1 onto a wall at x = 0 comes to rest
+    # behind a shock running back at 0.927 (rho 2.079, p 2.927; at x = -0.093 at t = 0.1);
+    # the window is that reflected state, where only the wall makes an error; the free left
+    # end's rarefaction (head at u + c = 2.18) is still 0.19 away at t = 0.1
+    "wall": dict(
+        left=(1.0, 1.0, 1.0),
+        wall="lj",
+        ends="free",
+        t_end=0.1,
+        window=(-0.07, 0.0),
+        length=0.5,
     ),
     "leblanc": dict(
         left=(1.0, 0.0, 2.0 / 3.0 * 0.1),
@@ -295,7 +352,8 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
     cfg.validate()
     nl, nr = cfg.counts()
     L = cfg.length
-    dxl, dxr = L / nl, L / nr
+    dxl = L / nl
+    dxr = L / nr if nr else dxl
     rl, ul, pl = cfg.left
     rr, ur, pr = cfg.right
     eos = IdealGas(cfg.gamma)
@@ -308,6 +366,21 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
     count = [nl, nr]
     mass = [rl * dxl, rr * dxr]
     mobile = [np.ones(nl, bool), np.ones(nr, bool)]
+    kind = [np.full(nl, FLUID), np.full(nr, FLUID)]
+    walls = None
+    if cfg.wall != "none":  # wall particles at rest continue the left lattice beyond x = 0
+        h_max = cfg.h if cfg.h is not None else cfg.eta * dxl
+        layers = math.ceil(1.5 * kern.support * h_max / dxl) if cfg.wall == "dynamic" else 2
+        x[1] = (np.arange(layers) + 0.5) * dxl
+        state[1] = np.array([rl, 0.0, pl])
+        count[1], mass[1] = layers, mass[0]
+        mobile[1] = np.zeros(layers, bool)
+        kind[1] = np.full(layers, WALL)
+        walls = Walls(
+            surfaces=(Plane(axis=0, position=0.0, side=-1),),
+            lj=cfg.wall == "lj",
+            dynamic=cfg.wall == "dynamic",
+        )
     if cfg.ends == "fixed":
         h_max = cfg.h if cfg.h is not None else cfg.eta * max(dxl, dxr)
         width = 1.5 * kern.support * h_max
@@ -318,6 +391,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         count = [kl] + count + [kr]
         mass = [mass[0]] + mass + [mass[1]]
         mobile = [np.zeros(kl, bool)] + mobile + [np.zeros(kr, bool)]
+        kind = [np.full(kl, FLUID)] + kind + [np.full(kr, FLUID)]
     xs = np.concatenate(x)
     rho = np.concatenate([np.full(n, s[0]) for n, s in zip(count, state, strict=True)])
     u = np.concatenate([np.full(n, s[1]) for n, s in zip(count, state, strict=True)])
@@ -336,6 +410,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         m=jnp.asarray(m, dtype),
         h=jnp.asarray(h, dtype),
         mobile=np.concatenate(mobile),
+        kind=np.concatenate(kind),
         av=cfg.alpha if cfg.switch else None,
     )
     scene = Scene(
@@ -352,6 +427,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         energy_form=cfg.energy_form,
         dt=cfg.dt,
         cfl=cfg.cfl,
+        walls=walls,
         # row blocks keep a block's pair arrays in cache (integrate.blocked): at 51 200
         # particles (default scheme, one core) 29.1 against 36-40 ms per step
         block_rows=1024,
@@ -364,13 +440,16 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         eps=c(cfg.eps),
         alpha_u=c(cfg.alpha_u),
         alpha_min=c(cfg.alpha_min),
+        wall_d=c(cfg.wall_d),
+        wall_r0=c(cfg.wall_r0 if cfg.wall_r0 is not None else dxl),
     )
     return scene, particles, params
 
 
 def exact_fields(cfg: ShockTube, x, t: float) -> dict:
     """rho, v, p, e of the exact solution of ``cfg``'s Riemann problem at positions x, time t."""
-    ex = exact.sample(x, t, exact.State(*cfg.left), exact.State(*cfg.right), cfg.gamma)
+    left, right = cfg.riemann()
+    ex = exact.sample(x, t, exact.State(*left), exact.State(*right), cfg.gamma)
     return {"rho": ex["rho"], "v": ex["u"], "p": ex["p"], "e": ex["e"]}
 
 
@@ -430,7 +509,7 @@ def run(
     t0 = time.perf_counter()
     # exact star state first: a vacuum-generating problem fails before anything compiles
     cfg.validate()
-    exact.star_state(cfg.left, cfg.right, cfg.gamma)
+    exact.star_state(*cfg.riemann(), cfg.gamma)
     scene, particles, params = build(cfg)
     writer = None
     if out is not None:
@@ -470,6 +549,8 @@ def run(
         "l1": l1_errors(cfg, final),
         "energy_drift": abs(e1 - e0) / abs(e0),
         "reallocations": res.reallocations,
+        "crossed": res.crossed,
+        "leaked": res.leaked,
         "courant_max": res.courant_max,
         "min_rho": float(min(f["rho"][f["mobile"]].min() for f in res.frames)),
         "min_e": float(min(f["e"][f["mobile"]].min() for f in res.frames)),
