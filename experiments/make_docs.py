@@ -128,6 +128,7 @@ COMMANDS = {
     "experiments/results/sharding.md": "python experiments/sharding.py",
     "experiments/results/two_phase.csv": "python experiments/two_phase.py",
     "experiments/results/two_phase.md": "python experiments/two_phase.py",
+    "experiments/results/walls_1d.md": "python experiments/walls_1d.py",
     "experiments/results/wall_strength.json": "python experiments/wall_strength.py",
     "experiments/results/wall_strength.md": "python experiments/wall_strength.py",
     "experiments/results/water.csv": "python experiments/water.py",

@@ -71,15 +71,9 @@ class Rollout:
     smooth_width: float = 0.01
     loss_kind: str = "l1"
     huber: float = 1e-3
-    average: float = 0.0
 
     def final_carry(self, params: Params) -> integrate.Carry:
         """The carry after ``n_steps`` scan steps (pure, differentiable in ``params``)."""
-        return self._rollout(params)[0]
-
-    def _rollout(self, params: Params) -> tuple[integrate.Carry, jax.Array]:
-        """The final carry and the mean of the loss at the chunk ends at or after
-        (1 - ``average``) t_end (NaN when ``average`` is 0: none is taken)."""
         scene, search = self.scene, self.search
         step = integrate.make_step(scene, search)
         if self.remat == "step":
@@ -88,22 +82,16 @@ class Rollout:
             scene, search, self.particles, self.nbrs, params, self.cfg.t_end
         )
         n_chunks, rest = divmod(self.n_steps, self.chunk)
-        t_from = (1.0 - self.average) * self.cfg.t_end * (1 - 1e-9)
 
         def body(c, _):
-            c = integrate.scan_steps(step, c, params, self.chunk)
-            if not self.average:
-                return c, (jnp.zeros(()), jnp.zeros((), bool))
-            p = integrate.density_at(scene, search, c.particles, c.nbrs, params)
-            return c, (self._loss_of(p, c.particles.t), c.particles.t >= t_from)
+            return integrate.scan_steps(step, c, params, self.chunk), None
 
         if self.remat in ("chunk", "step"):
             body = jax.checkpoint(body)
-        carry, (losses, taken) = jax.lax.scan(body, carry, None, length=n_chunks)
+        carry, _ = jax.lax.scan(body, carry, None, length=n_chunks)
         if rest:
             carry = integrate.scan_steps(step, carry, params, rest)
-        mean = jnp.sum(jnp.where(taken, losses, 0.0)) / jnp.sum(taken)
-        return carry, mean
+        return carry
 
     def final(self, params: Params):
         """Final particles (density re-summed at the final positions) and the carry."""
@@ -119,12 +107,8 @@ class Rollout:
         pres = self.scene.eos.pressure(p.rho, p.e)
         return {"rho": p.rho, "v": p.v[:, 0], "p": pres, "e": p.e}
 
-    def exact_at(self, x, t=None):
-        """The exact fields at x at time t (default t_end; t may be traced: the Riemann
-        solution is self-similar, a function of x / t)."""
-        if t is None:
-            return st.exact_fields(self.cfg, x, self.cfg.t_end)
-        return st.exact_fields(self.cfg, x / t, 1.0)
+    def exact_at(self, x):
+        return st.exact_fields(self.cfg, x, self.cfg.t_end)
 
     def valid(self, c: integrate.Carry) -> jax.Array:
         """True when a rollout gave an honest answer: no overflow, finite, reached t_end."""
@@ -139,24 +123,19 @@ class Rollout:
         with g(r) = sqrt(r^2 + delta^2) - delta (smoothed L1, ``loss_kind="l1"``, the
         default, delta = ``huber``) or g(r) = r^2 (``loss_kind="mse"``), and
         w_a = sigmoid((x_a - A)/d) sigmoid((B - x_a)/d), d = ``smooth_width``, so that
-        particles entering or leaving the window change L smoothly.  With ``average`` > 0,
-        the mean of L at the chunk ends in the last ``average`` t_end, against the exact
-        solution at each (a final-time loss wiggles with the phase of any ringing).
+        particles entering or leaving the window change L smoothly.
         """
-        if self.average:
-            c, mean = self._rollout(params)
-            return jnp.where(self.valid(c), mean, jnp.nan)
         p, c = self.final(params)
         # never a silently wrong number: NaN when the list overflowed, a field went
         # non-finite or the scan ran out of steps before t_end
         return jnp.where(self.valid(c), self._loss_of(p), jnp.nan)
 
-    def _loss_of(self, p, t=None) -> jax.Array:
+    def _loss_of(self, p) -> jax.Array:
         x = p.x[:, 0]
         a, b = self.cfg.window
         d = self.smooth_width
         w = jnp.where(p.mobile, jax.nn.sigmoid((x - a) / d) * jax.nn.sigmoid((b - x) / d), 0.0)
-        got, ref = self.fields(p), self.exact_at(x, t)
+        got, ref = self.fields(p), self.exact_at(x)
         total = 0.0
         for k in FIELDS:
             r = (got[k] - ref[k]) / self.scales[k]
@@ -651,6 +630,7 @@ def calibrate_wall(
     eps: float = 1e-6,
     check: bool = True,
     agree: float = 0.05,
+    scan: int = 16,
     out=None,
     progress=None,
 ) -> dict:
@@ -664,7 +644,10 @@ def calibrate_wall(
     ``params_initial``, ``params_final``, ``loss_initial``, ``loss_final``, ``l1_initial``
     and ``l1_final`` (forward runs), the first start's at the top level, ``grad_check``
     (AD against central differences at every start, float64) and ``same_minimum``: whether
-    the final D agree within ``agree`` (relative), with their ``d_spread``.
+    the final D agree within ``agree`` (relative), with their ``d_spread``.  ``scan`` > 0
+    adds the loss at that many D, log-spaced from half the smallest start to 1.5 times the
+    largest (one batched call; the other parameters at their starts), and ``scan_minima``,
+    its interior local minima: where the starts end apart, these say why.
     """
     t0 = time.perf_counter()
     cfg = WALL_PROBLEM if cfg is None else cfg
@@ -739,6 +722,18 @@ def calibrate_wall(
         "max_iterations": iterations,
         "optimizer": optimizer,
     }
+    if scan:
+        ds = np.geomspace(min(starts) / 2, max(starts) * 1.5, scan)
+        others = {n: v for n, v in rows[0]["params_initial"].items() if n != "wall_d"}
+        along = jax.jit(jax.vmap(lambda d: rollout.loss(rollout.base._replace(**others, wall_d=d))))
+        losses = np.asarray(along(jnp.asarray(ds, rollout.particles.x.dtype)))
+        inner = [
+            float(ds[k])
+            for k in range(1, scan - 1)
+            if losses[k] < losses[k - 1] and losses[k] < losses[k + 1]
+        ]
+        summary["scan"] = {"wall_d": ds.tolist(), "loss": losses.tolist()}
+        summary["scan_minima"] = inner
     if check:
         points = [tuple(r["params_initial"][n] for n in names) for r in rows]
         summary["grad_check"] = grad_check(rollout, points, eps=eps, names=names)
@@ -753,7 +748,8 @@ def calibrate_wall(
         out.mkdir(parents=True, exist_ok=True)
         hist = [r["history"] for r in rows]
         (out / "wall_calibration_history.json").write_text(json.dumps(hist, indent=1))
-        summary["files"] = {"figure": str(plot.wall_fit(out, cfg, hist, finals))}
+        fig = plot.wall_fit(out, cfg, hist, finals, summary.get("scan"))
+        summary["files"] = {"figure": str(fig)}
     return summary
 
 

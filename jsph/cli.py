@@ -467,6 +467,7 @@ def _calibrate_wall(args: argparse.Namespace, cal) -> int:
             learning_rate=args.lr,
             eps=args.eps,
             check=not args.no_grad_check,
+            scan=args.scan,
             out=args.out,
             progress=bar,
         )
@@ -490,6 +491,12 @@ def _calibrate_wall(args: argparse.Namespace, cal) -> int:
     print(
         f"the starts end {'at the same D' if res['same_minimum'] else 'at different D'} "
         f"(spread {100 * res['d_spread']:.1f} % of their mean)"
+        + (
+            f"; the loss along D has local minima near "
+            f"{', '.join(f'{d:.3g}' for d in res['scan_minima'])}"
+            if res.get("scan_minima")
+            else ""
+        )
     )
     if "grad_check" in res:
         g = res["grad_check"]
@@ -1071,6 +1078,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--starts", type=_floats(), metavar="D1,D2,...",
                    help="with --wall: the starting D of each fit (0.5,12)")  # fmt: skip
     p.add_argument("--fit-r0", action="store_true", help="with --wall: fit r0 with D")
+    p.add_argument("--scan", type=int, default=16, metavar="N",
+                   help="with --wall: the loss at N values of D too (0: none)")  # fmt: skip
     p.add_argument("--fit-ab", action="store_true", help="with --wall: fit alpha, beta with D")
     p.set_defaults(func=cmd_calibrate)
     p = sub.add_parser("sweep", help="L1 over an (alpha, beta) grid in one vmap call")

@@ -244,6 +244,59 @@ for boundary in ("ghost", "dynamic"):
 ]
 
 
+WALLS = [
+    (
+        "md",
+        "# 04 · Walls, and the wall strength D calibrated against an exact solution\n\n"
+        "Gas streaming at speed 1 onto a wall at x = 0 comes to rest behind a reflected shock; "
+        "the state there is exact (the Riemann problem of the inflow against its mirror "
+        "image), so a wall's error is measurable. First the walls side by side, then D of the "
+        "Lennard-Jones wall (eq. 12) fitted by autodiff through the whole rollout, from two "
+        "starts. The small size uses 67 particles to t = 0.05; `JSPH_NB_FULL=1` the "
+        "calibration's default (134 particles to t = 0.1).",
+    ),
+    ("code", SETUP),
+    (
+        "code",
+        """from jsph import calibrate as cal
+from jsph.scenes import shock_tube as st
+cfg = cal.WALL_PROBLEM if FULL else st.problem("wall", n_left=67, t_end=0.05, window=(-0.03, 0.0))
+runs = {
+    "lj (D = 1)": st.run(cfg),
+    "dynamic": st.run(cfg.replace(wall="dynamic")),
+    # a mirror-image wall is the symmetric tube: the inflow against its mirror
+    "mirror": st.run(cfg.replace(wall="none", right=(1.0, -1.0, 1.0))),
+}
+for name, r in runs.items():
+    print(f"{name:11s} L1 rho {r['l1']['rho']:.5f}  v {r['l1']['v']:.2e}  "
+          f"through the wall: {r['crossed']}")""",
+    ),
+    (
+        "code",
+        """xs = np.linspace(cfg.window[0], 0.0, 300)
+plt.plot(xs, cfg.exact_fields(xs, cfg.t_end)["rho"], "k-", label="exact")
+for name, r in runs.items():
+    f = r["final"]
+    m = f["mobile"] & (f["x"][:, 0] <= 0.0)
+    plt.plot(f["x"][m, 0], f["rho"][m], ".", ms=4, label=name)
+plt.xlim(cfg.window[0], 0.005); plt.xlabel("x"); plt.ylabel("ρ"); plt.legend(fontsize=8);""",
+    ),
+    ("md", "## D by autodiff, from two starts"),
+    (
+        "code",
+        """res = cal.calibrate_wall(cfg, iterations=12 if FULL else 3, scan=16 if FULL else 5,
+                         out="nb_out")
+for row in res["starts"]:
+    print(f"D {row['params_initial']['wall_d']:.3g} -> {row['params_final']['wall_d']:.4g}: "
+          f"loss {row['loss_initial']:.5g} -> {row['loss_final']:.5g}")
+print("same minimum:", res["same_minimum"], " local minima along D:", res["scan_minima"])
+print("gradient check, max relative error:", res["grad_check"]["max_rel_err"])
+from IPython.display import Image
+Image(filename=res["files"]["figure"])""",
+    ),
+]
+
+
 def write(name: str, cells) -> None:
     nb = nbf.v4.new_notebook()
     # ids numbered, not random, so that regenerating leaves an unchanged notebook unchanged
@@ -263,4 +316,5 @@ if __name__ == "__main__":
     write("01_shock_tube.ipynb", SHOCK_TUBE)
     write("02_calibrate_viscosity.ipynb", CALIBRATE)
     write("03_pipe_shock_tube.ipynb", PIPE)
+    write("04_calibrate_walls.ipynb", WALLS)
     print("wrote", *(p.name for p in sorted(HERE.glob("*.ipynb"))))

@@ -17,6 +17,7 @@ def test_there_are_notebooks():
 SLOW = {
     "02_calibrate_viscosity.ipynb",
     "03_pipe_shock_tube.ipynb",
+    "04_calibrate_walls.ipynb",
 }  # minutes: run with --slow (CI does)
 
 
