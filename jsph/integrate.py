@@ -334,12 +334,12 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
         n_cols = cols_v(_pad(n_rows, n), velocity=False)
         kappa = physics.curvature(pairs, m_cols, rc, n_cols, cols(h), scene.dim)
         acc = acc + physics.surface_tension_acceleration(kappa, n_rows, rho[:nr], params.sigma)
-    omega = None
+    lj_rate = None  # (not omega: that name holds the grad-h factors)
     if walls is not None and walls.lj:
         wall_pair = pairs.listed & physics.gather(cols(p.kind == bd.WALL), pairs.j)
         lj = (params.wall_d, params.wall_r0, walls.n1, walls.n2)
         acc = acc + bd.lj_acceleration(pairs.dx, pairs.r, wall_pair, *lj)
-        omega = bd.lj_frequency(
+        lj_rate = bd.lj_frequency(
             pairs.dx, pairs.r, physics.relative_velocity(pairs, va), wall_pair, *lj
         )
     if scene.drive is not None:  # an imposed -grad p: G / rho_a on every particle
@@ -351,7 +351,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
         c_dt = jnp.maximum(c, jnp.sqrt(jnp.maximum(pres, 0.0) / rho))
     limit = _dt_limit(
-        scene, h[:nr], c_dt[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta, omega
+        scene, h[:nr], c_dt[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha, params.beta, lj_rate
     )
     if scene.laminar or scene.surface_tension:
         hmin = jnp.min(jnp.where(p.mobile[:nr], h[:nr], jnp.inf))
@@ -610,7 +610,7 @@ def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa,
 
 
 def _row_rates(scene: Scene, p: Particles, params: Params, idx, m_pts: int, include, h, c,
-               acc, mu_max, alpha, omega=None):  # fmt: skip
+               acc, mu_max, alpha, lj_rate=None):  # fmt: skip
     """What the blocked and the compiled forces finish with alike: the list's mask (their
     pair geometry is not kept), dv/dt with gravity, the stability limit and the next dt."""
     nr = idx.shape[0]
@@ -619,7 +619,7 @@ def _row_rates(scene: Scene, p: Particles, params: Params, idx, m_pts: int, incl
     lite = physics.Pairs(idx, mask, listed, None, None, None, None, None)
     dv = _accelerations(scene, p, acc)
     limit = _dt_limit(scene, h[:nr], c[:nr], mu_max, dv[:nr], p.mobile[:nr], alpha,
-                      params.beta, omega)  # fmt: skip
+                      params.beta, lj_rate)  # fmt: skip
     return lite, dv, limit, _dt_rule(scene, limit)
 
 
@@ -688,7 +688,7 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
             lj = (params.wall_d, params.wall_r0, walls.n1, walls.n2)
             acc = acc + bd.lj_acceleration(pairs.dx, pairs.r, wall_pair, *lj)
             dv_ab = physics.relative_velocity(pairs, va)
-            extra["omega"] = bd.lj_frequency(pairs.dx, pairs.r, dv_ab, wall_pair, *lj)
+            extra["lj_rate"] = bd.lj_frequency(pairs.dx, pairs.r, dv_ab, wall_pair, *lj)
         t_e = t_ab
         if scene.energy_form == "own":
             t_e = physics.own_pressure_term(pairs, t_ab, pc, rc)
@@ -706,7 +706,7 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
         alpha = p.av[:nr]
         dav = _switch_rate(p, extra["div"], rho, h, c, params)
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, m_pts, include, h, c, acc,
-                                          mu_max, alpha, extra.get("omega"))  # fmt: skip
+                                          mu_max, alpha, extra.get("lj_rate"))  # fmt: skip
     return (lite, None, pres, rho, h, dv, dt_rule, limit, dav, None, None, None, terms, pc, rc)
 
 
@@ -773,16 +773,16 @@ def evaluate(scene: Scene, search, p: Particles, nbrs, params: Params):
     return p._replace(rho=f.rho, h=f.h, dv=f.dv, de=de, drho=drho), nbrs, f.dt_rule
 
 
-def _dt_limit(scene, h, c, mu_max, dv, mob, alpha, beta, omega=None) -> Array:
+def _dt_limit(scene, h, c, mu_max, dv, mob, alpha, beta, lj_rate=None) -> Array:
     """Monaghan's limit min(h/(c + 1.2(alpha c + beta mu_max)), sqrt(h/|a|)), and with
-    Lennard-Jones walls 1/omega (``boundaries.lj_frequency``); CFL x it is dt."""
+    Lennard-Jones walls 1/omega_a (``boundaries.lj_frequency``, ``lj_rate``); CFL x it is dt."""
     sig = c + 1.2 * (alpha * c + beta * mu_max) if scene.viscosity else c
     dt_c = jnp.where(mob, h / jnp.maximum(sig, 1e-30), jnp.inf)
     acc2 = jnp.maximum(jnp.sum(dv * dv, axis=-1), 1e-60)  # no sqrt at 0: finite gradients
     dt_f = jnp.where(mob, (h * h / acc2) ** 0.25, jnp.inf)
     limit = jnp.minimum(jnp.min(dt_c), jnp.min(dt_f))
-    if omega is not None:
-        limit = jnp.minimum(limit, jnp.min(jnp.where(mob, 1.0 / omega, jnp.inf)))
+    if lj_rate is not None:
+        limit = jnp.minimum(limit, jnp.min(jnp.where(mob, 1.0 / lj_rate, jnp.inf)))
     return limit
 
 

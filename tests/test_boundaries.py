@@ -91,8 +91,10 @@ def test_box_corner_gets_face_and_corner_images():
 
 # Rest test: a uniform gas in a closed 2D box over t = 0.5 (0.6 sound crossings of the box,
 # c = 1.18).  Bounds are on max |v| over all saved frames; LJ walls leave the near-wall
-# density deficient (the kernel is truncated), which drives a transient of about 0.4.
-@pytest.mark.parametrize(("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3), ("lj", 0.6)])
+# density deficient (the kernel is truncated), which drives a transient of 0.74 (measured;
+# without eq. (12)'s rate in the step, 0.42 in 62 steps, but 0.66 at CFL 0.1 and 0.05: the
+# long steps had cut the wall collisions short).
+@pytest.mark.parametrize(("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3), ("lj", 0.85)])
 @pytest.mark.slow
 def test_gas_at_rest_stays_at_rest_in_a_box(boundary, vmax):
     scene, p, params, search = box.build(dim=2, n=16, boundary=boundary)
