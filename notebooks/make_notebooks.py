@@ -284,13 +284,15 @@ plt.xlim(cfg.window[0], 0.005); plt.xlabel("x"); plt.ylabel("ρ"); plt.legend(fo
     ("md", "## D by autodiff, from two starts"),
     (
         "code",
-        """res = cal.calibrate_wall(cfg, iterations=12 if FULL else 3, scan=16 if FULL else 5,
-                         out="nb_out")
+        """# the small size leaves out the gradient check (the tests check it: jsph calibrate --wall)
+res = cal.calibrate_wall(cfg, iterations=12 if FULL else 2, scan=16 if FULL else 4,
+                         check=FULL, out="nb_out")
 for row in res["starts"]:
     print(f"D {row['params_initial']['wall_d']:.3g} -> {row['params_final']['wall_d']:.4g}: "
           f"loss {row['loss_initial']:.5g} -> {row['loss_final']:.5g}")
 print("same minimum:", res["same_minimum"], " local minima along D:", res["scan_minima"])
-print("gradient check, max relative error:", res["grad_check"]["max_rel_err"])
+if "grad_check" in res:
+    print("gradient check, max relative error:", res["grad_check"]["max_rel_err"])
 from IPython.display import Image
 Image(filename=res["files"]["figure"])""",
     ),

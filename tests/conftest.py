@@ -20,8 +20,8 @@ def pytest_addoption(parser):
 # xdist's reordering by test count), so handing out the long ones first keeps one worker
 # from running the last long file alone.
 LONGEST_FIRST = (
-    "test_boundaries.py", "test_water.py", "test_blocked.py", "test_native.py",
-    "test_calibrate.py", "test_two_phase.py", "test_blasts.py", "test_notebooks.py",
+    "test_notebooks.py", "test_calibrate.py", "test_boundaries.py", "test_native.py",
+    "test_water.py", "test_blocked.py", "test_two_phase.py", "test_blasts.py",
     "test_failures.py", "test_cli.py", "test_search.py", "test_channel.py",
     "test_shock_tube.py", "test_bench.py", "test_paraview.py", "test_neighbours.py",
 )  # fmt: skip

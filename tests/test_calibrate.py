@@ -132,7 +132,7 @@ def test_cli_calibrate_wall_json(tmp_path):
     tube: 67 particles to t = 0.05, the window the 0.03 behind the wall)."""
     r = subprocess.run(
         [sys.executable, "-m", "jsph", "calibrate", "--wall", "--n-left", "67", "--t-end",
-         "0.05", "--window=-0.03,0", "--iterations", "3", "--scan", "5", "--quiet", "--json",
+         "0.05", "--window=-0.03,0", "--iterations", "2", "--scan", "0", "--quiet", "--json",
          "--out",
          str(tmp_path)],
         capture_output=True, text=True, timeout=900,
@@ -147,7 +147,7 @@ def test_cli_calibrate_wall_json(tmp_path):
         assert row["loss_final"] < row["loss_initial"]
         assert set(row["l1_final"]) == {"rho", "v", "p", "e"}
     assert s["grad_check"]["max_rel_err"] <= 1e-5 and len(s["grad_check"]["points"]) == 2
-    assert len(s["scan"]["loss"]) == 5 and np.isfinite(s["scan"]["loss"]).all()
+    assert "scan" not in s  # --scan 0 (notebook 04 scans)
     assert (tmp_path / "wall_calibration.png").exists()
 
 
