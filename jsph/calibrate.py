@@ -101,7 +101,7 @@ class Rollout:
 
     def scale(self) -> dict:
         """The length of each fitted parameter (``to_params``): the spacing for wall_r0."""
-        return {"wall_r0": self.cfg.length / self.cfg.counts()[0]}
+        return {"wall_r0": self.cfg.spacing()}
 
     def fields(self, p) -> dict:
         pres = self.scene.eos.pressure(p.rho, p.e)
@@ -658,8 +658,7 @@ def calibrate_wall(
     if len(starts) < 1 or not all(d > 0 for d in starts):
         raise ValueError(f"starts must be one or more D > 0, got {starts}")
     cfg.validate()
-    dx = cfg.length / cfg.counts()[0]
-    r0 = cfg.wall_r0 if cfg.wall_r0 is not None else dx
+    dx, r0 = cfg.spacing(), cfg.wall_range()
     cfg = cfg.replace(wall_r0=r0)
     if cfg.dt is None:
         # A fixed step: the CFL step depends on D through eq. (12)'s rate, and the switches

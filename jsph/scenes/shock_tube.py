@@ -139,6 +139,14 @@ class ShockTube:
     def replace(self, **changes) -> ShockTube:
         return dataclasses.replace(self, **changes)
 
+    def spacing(self) -> float:
+        """The left side's particle spacing."""
+        return self.length / self.counts()[0]
+
+    def wall_range(self) -> float:
+        """r0 of an LJ wall: ``wall_r0``, or the left spacing."""
+        return self.wall_r0 if self.wall_r0 is not None else self.spacing()
+
     def counts(self) -> tuple[int, int]:
         """Gas particles on the left and on the right (none there with a wall)."""
         default = max(1, round(320 * self.resolution * self.length / 0.6))  # the book's dx
@@ -352,12 +360,15 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
     cfg.validate()
     nl, nr = cfg.counts()
     L = cfg.length
-    dxl = L / nl
+    dxl = cfg.spacing()
     dxr = L / nr if nr else dxl
+    kern = kernels.get(cfg.kernel)
+    # kernel support plus margin, for layers of fixed particles beyond an end or a wall
+    h_max = cfg.h if cfg.h is not None else cfg.eta * max(dxl, dxr)
+    width = 1.5 * kern.support * h_max
     rl, ul, pl = cfg.left
     rr, ur, pr = cfg.right
     eos = IdealGas(cfg.gamma)
-    kern = kernels.get(cfg.kernel)
     if cfg.layout == "book":  # left particles from -L, right ones ending at +L: a gap of
         x = [_side_positions(nl, -L, dxl), _side_positions(nr, dxr, dxr)]  # dxl + dxr at 0
     else:  # "centred": each particle at the centre of its cell, the gap (dxl + dxr) / 2
@@ -369,8 +380,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
     kind = [np.full(nl, FLUID), np.full(nr, FLUID)]
     walls = None
     if cfg.wall != "none":  # wall particles at rest continue the left lattice beyond x = 0
-        h_max = cfg.h if cfg.h is not None else cfg.eta * dxl
-        layers = math.ceil(1.5 * kern.support * h_max / dxl) if cfg.wall == "dynamic" else 2
+        layers = math.ceil(width / dxl) if cfg.wall == "dynamic" else 2
         x[1] = (np.arange(layers) + 0.5) * dxl
         state[1] = np.array([rl, 0.0, pl])
         count[1], mass[1] = layers, mass[0]
@@ -382,8 +392,6 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
             dynamic=cfg.wall == "dynamic",
         )
     if cfg.ends == "fixed":
-        h_max = cfg.h if cfg.h is not None else cfg.eta * max(dxl, dxr)
-        width = 1.5 * kern.support * h_max
         kl, kr = math.ceil(width / dxl), math.ceil(width / dxr)
         lo, hi = x[0][0], x[1][-1]  # the layers continue the lattices outwards
         x = [lo - dxl * np.arange(kl, 0, -1)] + x + [hi + dxr * np.arange(1, kr + 1)]
@@ -441,7 +449,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         alpha_u=c(cfg.alpha_u),
         alpha_min=c(cfg.alpha_min),
         wall_d=c(cfg.wall_d),
-        wall_r0=c(cfg.wall_r0 if cfg.wall_r0 is not None else dxl),
+        wall_r0=c(cfg.wall_range()),
     )
     return scene, particles, params
 
