@@ -1,6 +1,7 @@
 """From the book's scheme to jsph's default, one choice at a time, on the 400-particle tube.
 
-    python experiments/ablation_shock_tube.py [--out experiments/results]
+    python experiments/ablation_shock_tube.py [--out results/experiments]
+    python experiments/ablation_shock_tube.py --out experiments/results   # the tracked results
 
 Prints a markdown table (L1 of rho, v, p, e on -0.4..0.4 at t = 0.2, steps, steady wall
 time: compile and the first call of each compiled chunk excluded, as in ``jsph bench``) and
@@ -46,7 +47,7 @@ CASES = [
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="experiments/results")
+    ap.add_argument("--out", default="results/experiments")
     args = ap.parse_args()
     lines = [
         "| scheme | L1 rho | L1 v | L1 p | L1 e | steps | wall (s) |",

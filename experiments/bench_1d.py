@@ -1,6 +1,7 @@
 """Compile time and steady time per step of the 1D shock-tube step, N = 400 ... 51 200.
 
-    python experiments/bench_1d.py [--max-n 51200] [--steps 50] [--out experiments/results]
+    python experiments/bench_1d.py [--max-n 51200] [--steps 50] [--out results/experiments]
+    python experiments/bench_1d.py --out experiments/results   # the tracked results
 
 Writes ``bench_1d.csv``, ``bench_1d.md`` and ``bench_1d.png``.  The adaptive preset (quintic,
 adaptive h, fixed ends, CFL step; XLA's path) is timed over ``--steps`` steps after a warm-up chunk;
@@ -56,7 +57,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=51_200)
     ap.add_argument("--steps", type=int, default=50)
-    ap.add_argument("--out", default="experiments/results")
+    ap.add_argument("--out", default="results/experiments")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -2,10 +2,11 @@
 
 For each dtype, in a fresh process (so peak memory is the run's own): build the default
 pipe (``--boundary``), compile one chunk, then time ``--chunks`` chunks of 10 steps from
-t = 0.  Prints a table and writes ``experiments/results/bench_pipe.{md,json}``.
+t = 0.  Prints a table and writes ``bench_pipe_<boundary>.{md,json}`` to ``--out``.
 
-    python experiments/bench_pipe.py --boundary ghost --chunks 2
+    python experiments/bench_pipe.py --boundary ghost --chunks 2 [--out results/experiments]
     python experiments/bench_pipe.py --boundary ghost --chunks 3 --native   # compiled search
+    python experiments/bench_pipe.py ... --out experiments/results   # the tracked results
 
 ``--native``: ``PipeShockTube(native=True)`` (the compiled neighbour search; with ghost
 walls the compiled pair sums too); its results go to ``bench_pipe_<boundary>_native.*``.
@@ -20,8 +21,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-
-OUT = Path(__file__).parent / "results"
 
 
 def one(boundary: str, dtype: str, chunks: int, scale: float, native: bool = False) -> dict:
@@ -79,6 +78,7 @@ def main() -> None:
     ap.add_argument("--native", action="store_true", help="compiled search (and sums)")
     ap.add_argument("--dtype", action="append", help="float64 and/or float32 (default both)")
     ap.add_argument("--one", metavar="DTYPE", help=argparse.SUPPRESS)
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     a = ap.parse_args()
     if a.one:
         print(json.dumps(one(a.boundary, a.one, a.chunks, a.scale, a.native)))
@@ -90,9 +90,9 @@ def main() -> None:
         out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
         rows.append(json.loads(out.strip().splitlines()[-1]))
         print(rows[-1], flush=True)
-    OUT.mkdir(exist_ok=True)
+    a.out.mkdir(parents=True, exist_ok=True)
     tag = f"bench_pipe_{a.boundary.replace('+', '_')}" + ("_native" if a.native else "")
-    (OUT / f"{tag}.json").write_text(json.dumps(rows, indent=1))
+    (a.out / f"{tag}.json").write_text(json.dumps(rows, indent=1))
     head = (
         "| dtype | fluid (moving) | wall | ghost slots | list K | compile (s) | s/step "
         "| particle-steps/s | rebuilds/steps | peak RSS (GB) |"
@@ -112,7 +112,7 @@ def main() -> None:
             f"{r['s_per_step']:.3f} | {r['particle_steps_per_s']:.3g} | "
             f"{r['rebuilds']}/{r['steps']} | {r['peak_rss_gb']:.2f} |"
         )
-    (OUT / f"{tag}.md").write_text("\n".join(lines) + "\n")
+    (a.out / f"{tag}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

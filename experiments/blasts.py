@@ -5,11 +5,12 @@ density peak of the angle-averaged profile.  Woodward-Colella: L1 of rho, v, p, 
 t = 0.038 against the stored 3200-particle reference
 (``jsph/data/woodward_colella_ref.csv``, made by ``--reference``).  Each run
 records completed?, min rho, min e, leaked, steps and wall time; the table goes to
-``experiments/results/blasts.{csv,md}`` (rewritten after every row) and the figures to
-``experiments/results/blasts/``.
+``blasts.{csv,md}`` under ``--out`` (default ``results/experiments``; rewritten after
+every row) and the figures to ``blasts/`` there.
 
     python experiments/blasts.py                  # the table (about 15 min on 2 cores)
     python experiments/blasts.py --reference      # remake the reference first (~20 min)
+    python experiments/blasts.py --out experiments/results   # the tracked results
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from jsph.integrate import SimulationError  # noqa: E402
 from jsph.scenes import blast_waves as bw  # noqa: E402
 from jsph.scenes import sedov  # noqa: E402
 
-OUT = Path(__file__).parent / "results"
 SEDOV = ((2, 32), (2, 64), (3, 16), (3, 24))
 WC = (400, 800, 1600)
 COLUMNS = (
@@ -37,8 +37,9 @@ COLUMNS = (
 )  # fmt: skip
 
 
-def _write(rows: list[dict]) -> None:
-    with (OUT / "blasts.csv").open("w", newline="") as f:
+def _write(rows: list[dict], out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "blasts.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, COLUMNS)
         w.writeheader()
         w.writerows(rows)
@@ -50,7 +51,7 @@ def _write(rows: list[dict]) -> None:
     for r in rows:
         cells = [r.get(k) for k in COLUMNS]
         lines.append("| " + " | ".join(_fmt(c) for c in cells) + " |")
-    (OUT / "blasts.md").write_text("\n".join(lines) + "\n")
+    (out / "blasts.md").write_text("\n".join(lines) + "\n")
 
 
 def _fmt(v) -> str:
@@ -64,8 +65,9 @@ def main() -> None:
     ap.add_argument("--reference", action="store_true", help="remake the WC reference first")
     ap.add_argument("--skip-sedov", action="store_true")
     ap.add_argument("--skip-wc", action="store_true")
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     args = ap.parse_args()
-    figs = OUT / "blasts"
+    figs = args.out / "blasts"
     if args.reference:
         t0 = time.perf_counter()
         res = bw.make_reference()
@@ -90,7 +92,7 @@ def main() -> None:
                 row.update({k: res[k] for k in ("min_rho", "min_e", "leaked", "steps")})
                 row["wall_s"] = res["wall_s"]
             rows.append(row)
-            _write(rows)
+            _write(rows, args.out)
             print(row, flush=True)
     if not args.skip_wc:
         ref = bw.read_reference()
@@ -116,7 +118,7 @@ def main() -> None:
                 except SimulationError as err:
                     row.update(completed=False, note=str(err).split(";")[0])
                 rows.append(row)
-                _write(rows)
+                _write(rows, args.out)
                 print(row, flush=True)
 
 

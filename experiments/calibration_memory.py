@@ -1,6 +1,7 @@
 """Memory and time of value-and-grad through long rollouts, with and without remat.
 
-    python experiments/calibration_memory.py [--out experiments/results]
+    python experiments/calibration_memory.py [--out results/experiments]
+    python experiments/calibration_memory.py --out experiments/results   # the tracked results
 
 The book's 400-particle tube with fixed steps dt = 0.2/n for n = 40, 400, 4000.  For each
 remat policy ("none", "chunk", "step") and n, a fresh subprocess measures the forward loss
@@ -42,7 +43,7 @@ print(json.dumps({"steps": n, "remat": remat, "forward_s": t_f, "value_and_grad_
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="experiments/results")
+    ap.add_argument("--out", default="results/experiments")
     ap.add_argument("--steps", default="40,400,4000")
     args = ap.parse_args()
     rows = []

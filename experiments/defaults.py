@@ -1,6 +1,7 @@
 """The shock tube's presets as a user meets them, in one run: L1 and steady wall time.
 
-    python experiments/defaults.py [--out experiments/results] [--repeat 3]
+    python experiments/defaults.py [--out results/experiments] [--repeat 3]
+    python experiments/defaults.py --out experiments/results   # the tracked results
 
 Runs the book's 400-particle Liu & Liu case with ``jsph shock-tube`` (the default), ``--book``
 and ``--preset adaptive`` on the backend each picks by itself (``auto``), and each again on
@@ -40,7 +41,7 @@ KEYS = ["preset", "command", "backend", "l1_rho", "l1_v", "l1_p", "l1_e", "steps
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="experiments/results")
+    ap.add_argument("--out", default="results/experiments")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each; the fastest counts")
     args = ap.parse_args()
     rows = []

@@ -1,6 +1,7 @@
 """Autodiff against central differences through whole shock-tube rollouts (float64).
 
-    python experiments/gradient_check.py [--out experiments/results]
+    python experiments/gradient_check.py [--out results/experiments]
+    python experiments/gradient_check.py --out experiments/results   # the tracked results
 
 At three (alpha, beta) points, over the book's 40-step case and a 400-step run of the same
 case (dt = 0.0005), and the FD error curve against the step eps at (1, 1), to show where
@@ -31,7 +32,7 @@ EPS_CURVE = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="experiments/results")
+    ap.add_argument("--out", default="results/experiments")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

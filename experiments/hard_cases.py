@@ -4,12 +4,13 @@ For each problem of ``jsph.scenes.shock_tube.PROBLEMS`` (Toro's five tests of ta
 LeBlanc's tube), at two resolutions and with each scheme variant, run to the problem's end
 time and record: completed?, min rho and min e over all frames, L1 of rho, v, p, e against
 the exact solution on the problem's window, steps, the largest Courant number, wall time.
-Writes ``experiments/results/hard_cases.{csv,md}`` and one figure per problem and
-resolution (the base scheme) under ``experiments/results/hard_cases/``.  The base scheme
-is the adaptive preset on XLA's path, in the centred layout, as measured.
+Writes ``hard_cases.{csv,md}`` under ``--out`` (default ``results/experiments``) and one
+figure per problem and resolution (the base scheme) under ``hard_cases/`` there.  The base
+scheme is the adaptive preset on XLA's path, in the centred layout, as measured.
 
     python experiments/hard_cases.py            # everything (about 15 min on 2 cores)
     python experiments/hard_cases.py --only toro3 --resolutions 1
+    python experiments/hard_cases.py --out experiments/results   # the tracked results
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ from jsph import plot  # noqa: E402
 from jsph.integrate import SimulationError  # noqa: E402
 from jsph.scenes import shock_tube as st  # noqa: E402
 
-OUT = Path(__file__).parent / "results"
 SCHEMES = {
     "default": {},
     "default+conductivity": {"conductivity": True},
@@ -55,10 +55,11 @@ def main() -> None:
     ap.add_argument("--schemes", nargs="*", default=tuple(SCHEMES))
     ap.add_argument("--name", default="hard_cases", help="output file name stem")
     ap.add_argument("--keep", action="store_true", help="keep the rows already in the CSV")
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     args = ap.parse_args()
-    rows = _load(OUT / f"{args.name}.csv") if args.keep else []
+    rows = _load(args.out / f"{args.name}.csv") if args.keep else []
     done = {(r["problem"], r["n"], r["scheme"]) for r in rows}
-    figs = OUT / "hard_cases"
+    figs = args.out / "hard_cases"
     for name in args.only:
         for res in args.resolutions:
             for label in args.schemes:
@@ -88,7 +89,7 @@ def main() -> None:
                 row["total_s"] = time.perf_counter() - t0
                 rows.append(row)
                 print(row, flush=True)
-                write(rows, args.name)  # after every row: a crash keeps what ran
+                write(rows, args.out, args.name)  # after every row: a crash keeps what ran
 
 
 KEYS = ["problem", "n", "scheme", "completed", "min_rho", "min_e", "l1_rho", "l1_v", "l1_p"]
@@ -110,12 +111,12 @@ def _load(path: Path) -> list[dict]:
     return rows
 
 
-def write(rows: list[dict], name: str) -> None:
+def write(rows: list[dict], out: Path, name: str) -> None:
     order = {p: i for i, p in enumerate(PROBLEMS)}
     schemes = {s: i for i, s in enumerate(SCHEMES)}
     rows = sorted(rows, key=lambda r: (order[r["problem"]], r["n"], schemes[r["scheme"]]))
-    OUT.mkdir(exist_ok=True)
-    with open(OUT / f"{name}.csv", "w", newline="") as f:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / f"{name}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=KEYS)
         w.writeheader()
         w.writerows(rows)
@@ -131,7 +132,7 @@ def write(rows: list[dict], name: str) -> None:
             vals = ["-"] * 7 + [f"failed: {r['error'].split(';')[0]}"]
         lines.append(f"| {r['problem']} | {r['n']} | {r['scheme']} | {r['completed']} | ")
         lines[-1] += " | ".join(vals) + " |"
-    (OUT / f"{name}.md").write_text("\n".join(lines) + "\n")
+    (out / f"{name}.md").write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

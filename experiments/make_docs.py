@@ -64,56 +64,67 @@ SCRIPT = "python experiments/make_docs.py"
 
 _BENCH = "jsph bench --out experiments/results/bench --parts"
 _PIPE = "jsph pipe-shock-tube --boundary ghost --backend xla --json"
-_BENCH_PIPE = "python experiments/bench_pipe.py --chunks 3 --boundary"
+_BENCH_PIPE = "bench_pipe.py --chunks 3 --boundary"
+
+
+def _script(args: str) -> str:
+    """An experiment script's command line, writing to the tracked results (its default
+    ``--out`` is the ignored ``results/experiments``)."""
+    return f"python experiments/{args} --out experiments/results"
+
 
 # every source a table may cite -> the command that writes it (run from the repository root)
 COMMANDS = {
-    "experiments/results/ablation_shock_tube.md": "python experiments/ablation_shock_tube.py",
-    "experiments/results/defaults.csv": "python experiments/defaults.py",
-    "experiments/results/search.csv": "python experiments/search.py",
+    "experiments/results/ablation_shock_tube.md": _script("ablation_shock_tube.py"),
+    "experiments/results/defaults.csv": _script("defaults.py"),
+    "experiments/results/search.csv": _script("search.py"),
     "experiments/results/bench/accuracy.csv": f"{_BENCH} accuracy",
     "experiments/results/bench/accuracy.md": f"{_BENCH} accuracy",
     "experiments/results/bench/scaling.csv": f"{_BENCH} scaling",
     "experiments/results/bench/scaling.md": f"{_BENCH} scaling",
     "experiments/results/bench/bench.json": f"{_BENCH} first,throughput",
-    "experiments/results/bench_1d.csv": "python experiments/bench_1d.py",
-    "experiments/results/bench_1d.md": "python experiments/bench_1d.py",
-    "experiments/results/bench_pipe_ghost.json": f"{_BENCH_PIPE} ghost",
-    "experiments/results/bench_pipe_ghost.md": f"{_BENCH_PIPE} ghost",
-    "experiments/results/bench_pipe_ghost_native.json": f"{_BENCH_PIPE} ghost --native",
-    "experiments/results/bench_pipe_ghost_native.md": f"{_BENCH_PIPE} ghost --native",
-    "experiments/results/bench_pipe_lj_dynamic.json": f"{_BENCH_PIPE} lj+dynamic --dtype float32",
-    "experiments/results/bench_pipe_lj_dynamic.md": f"{_BENCH_PIPE} lj+dynamic --dtype float32",
-    "experiments/results/bench_pipe_lj_dynamic_native.json": (
+    "experiments/results/bench_1d.csv": _script("bench_1d.py"),
+    "experiments/results/bench_1d.md": _script("bench_1d.py"),
+    "experiments/results/bench_pipe_ghost.json": _script(f"{_BENCH_PIPE} ghost"),
+    "experiments/results/bench_pipe_ghost.md": _script(f"{_BENCH_PIPE} ghost"),
+    "experiments/results/bench_pipe_ghost_native.json": _script(f"{_BENCH_PIPE} ghost --native"),
+    "experiments/results/bench_pipe_ghost_native.md": _script(f"{_BENCH_PIPE} ghost --native"),
+    "experiments/results/bench_pipe_lj_dynamic.json": _script(
+        f"{_BENCH_PIPE} lj+dynamic --dtype float32"
+    ),
+    "experiments/results/bench_pipe_lj_dynamic.md": _script(
+        f"{_BENCH_PIPE} lj+dynamic --dtype float32"
+    ),
+    "experiments/results/bench_pipe_lj_dynamic_native.json": _script(
         f"{_BENCH_PIPE} lj+dynamic --dtype float32 --native"
     ),
-    "experiments/results/bench_pipe_lj_dynamic_native.md": (
+    "experiments/results/bench_pipe_lj_dynamic_native.md": _script(
         f"{_BENCH_PIPE} lj+dynamic --dtype float32 --native"
     ),
-    "experiments/results/blasts.csv": "python experiments/blasts.py",
-    "experiments/results/blasts.md": "python experiments/blasts.py",
+    "experiments/results/blasts.csv": _script("blasts.py"),
+    "experiments/results/blasts.md": _script("blasts.py"),
     "experiments/results/calibration/calibration_history.json": (
         "jsph calibrate --preset adaptive --out experiments/results/calibration"
     ),
-    "experiments/results/calibration_memory.csv": "python experiments/calibration_memory.py",
-    "experiments/results/calibration_memory.md": "python experiments/calibration_memory.py",
-    "experiments/results/gradient_check.md": "python experiments/gradient_check.py",
-    "experiments/results/hard_cases.csv": (
-        "python experiments/hard_cases.py --only toro1 toro2 toro3 toro4 toro5 noh"
+    "experiments/results/calibration_memory.csv": _script("calibration_memory.py"),
+    "experiments/results/calibration_memory.md": _script("calibration_memory.py"),
+    "experiments/results/gradient_check.md": _script("gradient_check.py"),
+    "experiments/results/hard_cases.csv": _script(
+        "hard_cases.py --only toro1 toro2 toro3 toro4 toro5 noh"
     ),
-    "experiments/results/hard_cases.md": (
-        "python experiments/hard_cases.py --only toro1 toro2 toro3 toro4 toro5 noh"
+    "experiments/results/hard_cases.md": _script(
+        "hard_cases.py --only toro1 toro2 toro3 toro4 toro5 noh"
     ),
-    "experiments/results/hard_cases_leblanc.csv": (
-        "python experiments/hard_cases.py --only leblanc --schemes default default+own-energy"
+    "experiments/results/hard_cases_leblanc.csv": _script(
+        "hard_cases.py --only leblanc --schemes default default+own-energy"
         " --name hard_cases_leblanc"
     ),
-    "experiments/results/hard_cases_leblanc.md": (
-        "python experiments/hard_cases.py --only leblanc --schemes default default+own-energy"
+    "experiments/results/hard_cases_leblanc.md": _script(
+        "hard_cases.py --only leblanc --schemes default default+own-energy"
         " --name hard_cases_leblanc"
     ),
-    "experiments/results/pair_once.csv": "python experiments/pair_once.py",
-    "experiments/results/pair_once.md": "python experiments/pair_once.py",
+    "experiments/results/pair_once.csv": _script("pair_once.py"),
+    "experiments/results/pair_once.md": _script("pair_once.py"),
     "experiments/results/pipe_ghost_default.json": (
         f"{_PIPE} | tail -n 1 > experiments/results/pipe_ghost_default.json"
     ),
@@ -124,15 +135,15 @@ COMMANDS = {
     "experiments/results/pipe_ghost_scale0.2.json": (
         f"{_PIPE} --scale 0.2 | tail -n 1 > experiments/results/pipe_ghost_scale0.2.json"
     ),
-    "experiments/results/sharding.csv": "python experiments/sharding.py",
-    "experiments/results/sharding.md": "python experiments/sharding.py",
-    "experiments/results/two_phase.csv": "python experiments/two_phase.py",
-    "experiments/results/two_phase.md": "python experiments/two_phase.py",
-    "experiments/results/walls_1d.md": "python experiments/walls_1d.py",
-    "experiments/results/wall_strength.json": "python experiments/wall_strength.py",
-    "experiments/results/wall_strength.md": "python experiments/wall_strength.py",
-    "experiments/results/water.csv": "python experiments/water.py",
-    "experiments/results/water.md": "python experiments/water.py",
+    "experiments/results/sharding.csv": _script("sharding.py"),
+    "experiments/results/sharding.md": _script("sharding.py"),
+    "experiments/results/two_phase.csv": _script("two_phase.py"),
+    "experiments/results/two_phase.md": _script("two_phase.py"),
+    "experiments/results/walls_1d.md": _script("walls_1d.py"),
+    "experiments/results/wall_strength.json": _script("wall_strength.py"),
+    "experiments/results/wall_strength.md": _script("wall_strength.py"),
+    "experiments/results/water.csv": _script("water.py"),
+    "experiments/results/water.md": _script("water.py"),
 }
 
 DIRECTIVES = ("table", "pivot", "json", "include", "pyconst")

@@ -28,8 +28,9 @@ momentum and the symmetric energy equation are in all three; the dt limit is in 
 
     python experiments/pair_once.py              # 46^3 = 97 336 particles, float32
     python experiments/pair_once.py --n-side 24  # quick
+    python experiments/pair_once.py --out experiments/results   # the tracked results
 
-Writes ``experiments/results/pair_once.{md,csv}``.
+Writes ``pair_once.{md,csv}`` under ``--out`` (default ``results/experiments``).
 """
 
 from __future__ import annotations
@@ -41,8 +42,6 @@ import functools
 import sys
 import time
 from pathlib import Path
-
-OUT = Path(__file__).parent / "results"
 
 
 def _time(fn, args, reps: int):
@@ -177,7 +176,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n-side", type=int, default=46)
     ap.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     a = ap.parse_args(argv)
     if a.n_side < 8 or a.reps < 1:
         ap.error(f"need --n-side >= 8 and --reps >= 1, got {a.n_side}, {a.reps}")

@@ -1,7 +1,8 @@
 """jsph's grid search against jax-md's cell list, on the commands a user runs: step time,
 peak memory and the result, each pair in the same sitting.
 
-    python experiments/search.py [--out experiments/results]
+    python experiments/search.py [--out results/experiments]
+    python experiments/search.py --out experiments/results   # the tracked results
 
 Each command runs in a fresh process (its peak resident memory is that process's alone),
 once with ``--search grid`` and once with ``--search jax-md``.  The pipe runs at a tenth of
@@ -51,7 +52,7 @@ def _run(args: list[str]) -> tuple[dict, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="experiments/results")
+    ap.add_argument("--out", default="results/experiments")
     args = ap.parse_args()
     rows = []
     for scene, argv, backend, key, label in RUNS:

@@ -20,8 +20,9 @@ result of the same process's inputs (max relative difference printed).
 
     python experiments/sharding.py             # 46^3 = 97 336 particles
     python experiments/sharding.py --n-side 24 # quick
+    python experiments/sharding.py --out experiments/results   # the tracked results
 
-Writes ``experiments/results/sharding.{md,csv,png}``.
+Writes ``sharding.{md,csv,png}`` under ``--out`` (default ``results/experiments``).
 """
 
 from __future__ import annotations
@@ -36,7 +37,6 @@ import sys
 import time
 from pathlib import Path
 
-OUT = Path(__file__).parent / "results"
 VARIANTS = ("one core", "one device", "two devices", "one device, whole arrays",
             "two devices, whole arrays")  # fmt: skip
 
@@ -199,7 +199,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     ap.add_argument("--reps", type=int, default=6)
     ap.add_argument("--point", choices=VARIANTS, help=argparse.SUPPRESS)
-    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     a = ap.parse_args(argv)
     if a.n_side < 8 or a.reps < 1:
         ap.error(f"need --n-side >= 8 and --reps >= 1, got {a.n_side}, {a.reps}")

@@ -7,12 +7,12 @@ y_c(3), each against the benchmark's TP2D row; interpenetrated, area change, lea
 Channel: stratified water-steam flow driven by 80 Pa/m at 10 and 20 across to t = 6 s:
 flow rates against the exact two-layer solution, and the Lockhart-Martinelli gradient for
 them against the imposed one.  Every row records steps, wall time and particle-steps per
-second.  Outputs:
-``experiments/results/two_phase.{csv,md}`` (rewritten after every row) and the figures
-under ``experiments/results/two_phase/``.
+second.  Outputs, under ``--out`` (default ``results/experiments``):
+``two_phase.{csv,md}`` (rewritten after every row) and the figures under ``two_phase/``.
 
     python experiments/two_phase.py           # about 15 min on 2 cores
     python experiments/two_phase.py --quick   # the small rows only
+    python experiments/two_phase.py --out experiments/results   # the tracked results
 """
 
 from __future__ import annotations
@@ -27,16 +27,15 @@ jax.config.update("jax_enable_x64", True)
 
 from jsph.scenes import bubble, channel, layers  # noqa: E402
 
-OUT = Path(__file__).parent / "results"
 COLUMNS = (
     "scene", "n", "n_particles", "measure", "sph", "reference", "error", "interpenetrated",
     "leaked", "steps", "wall_s", "particle_steps_per_s",
 )  # fmt: skip
 
 
-def _write(rows: list[dict]) -> None:
-    OUT.mkdir(parents=True, exist_ok=True)
-    with open(OUT / "two_phase.csv", "w", newline="") as f:
+def _write(rows: list[dict], out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "two_phase.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
@@ -44,7 +43,7 @@ def _write(rows: list[dict]) -> None:
     for r in rows:
         cells = [f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k]) for k in COLUMNS]
         lines.append("| " + " | ".join(cells) + " |")
-    (OUT / "two_phase.md").write_text("\n".join(lines) + "\n")
+    (out / "two_phase.md").write_text("\n".join(lines) + "\n")
 
 
 def _common(res: dict, scene: str, n: int) -> dict:
@@ -59,8 +58,9 @@ def _common(res: dict, scene: str, n: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     args = ap.parse_args()
-    figs = OUT / "two_phase"
+    figs = args.out / "two_phase"
     rows: list[dict] = []
     for rho_gas in (5.0, 1.0):
         cfg = layers.Layers(n=20, rho_gas=rho_gas, t_end=0.5 if args.quick else 2.0)
@@ -78,7 +78,7 @@ def main() -> None:
         rows.append(base | {"measure": "interface drift (m)", "sph": res["interface_drift"],
                             "reference": 0.0, "error": "-"})  # fmt: skip
         print(rows[-1], flush=True)
-        _write(rows)
+        _write(rows, args.out)
     for n in (20,) if args.quick else (20, 40):
         res = bubble.run(bubble.Bubble(n=n), out=figs / f"bubble_case1_n{n}")
         sph = res["comparison"]["sph"]
@@ -90,7 +90,7 @@ def main() -> None:
         rows.append(base | {"measure": "bubble area change (max)", "sph": res["area_change"],
                             "reference": 0.0, "error": "-"})  # fmt: skip
         print(rows[-6:], flush=True)
-        _write(rows)
+        _write(rows, args.out)
     for n in (10,) if args.quick else (10, 20):
         res = channel.run(channel.Channel(n=n, t_end=6.0), out=figs / f"channel_n{n}")
         base = _common(res, "channel 1000:5", n)
@@ -103,7 +103,7 @@ def main() -> None:
                             "reference": res["drive"],
                             "error": f"{100 * (lm / res['drive'] - 1):+.0f} %"})  # fmt: skip
         print(rows[-3:], flush=True)
-        _write(rows)
+        _write(rows, args.out)
 
 
 if __name__ == "__main__":

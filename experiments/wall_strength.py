@@ -2,14 +2,15 @@
 
 The case: a uniform gas at rest in a 2D box with Lennard-Jones walls (``scenes.box``, 12 x 12
 fluid particles, t = 0.2), loss = near-wall density error against the core + kinetic energy
-+ leakage penalty (``calibrate.WallRollout``).  Writes
-``experiments/results/wall_strength.{md,json,png}``.
++ leakage penalty (``calibrate.WallRollout``).  Writes ``wall_strength.{md,json,png}``.
 
-    python experiments/wall_strength.py
+    python experiments/wall_strength.py [--out results/experiments]
+    python experiments/wall_strength.py --out experiments/results   # the tracked results
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 from pathlib import Path
@@ -26,11 +27,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from jsph import calibrate as cal  # noqa: E402
 
-OUT = Path(__file__).parent / "results"
-
 
 def main() -> None:
-    OUT.mkdir(exist_ok=True)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
+    out = ap.parse_args().out
+    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     wr = cal.prepare_walls(n=12, t_end=0.2, wall_d=1.0)
     checks = [cal.wall_grad_check(wr, d, eps=1e-6) for d in (0.3, 1.0, 3.0)]
@@ -44,7 +46,7 @@ def main() -> None:
         "fit": fit,
         "total_s": time.perf_counter() - t0,
     }
-    (OUT / "wall_strength.json").write_text(json.dumps(res, indent=1))
+    (out / "wall_strength.json").write_text(json.dumps(res, indent=1))
     b, a = fit["before"], fit["best"]
     lines = [
         "# Wall strength D by autodiff (2D box, LJ walls, 12 x 12 fluid, t = 0.2, float64)",
@@ -60,7 +62,7 @@ def main() -> None:
         f"Adam on log D from D = {b['D']}: loss {b['loss']:.5f} -> {a['loss']:.5f} at D = "
         f"{a['D']:.3f} (iteration {a['iter']}); {len(fit['history']) - 1} iterations.",
     ]
-    (OUT / "wall_strength.md").write_text("\n".join(lines) + "\n")
+    (out / "wall_strength.md").write_text("\n".join(lines) + "\n")
     fig, ax = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     ax[0].semilogx([d for d, _ in scan], [v for _, v in scan], "o-")
     ax[0].set_xlabel("D")
@@ -71,7 +73,7 @@ def main() -> None:
     ax[1].set_xlabel("Adam iteration")
     ax[1].set_ylabel("loss")
     ax[1].set_title(f"fit: D {b['D']} -> {a['D']:.3f}")
-    fig.savefig(OUT / "wall_strength.png", dpi=110)
+    fig.savefig(out / "wall_strength.png", dpi=110)
     print("\n".join(lines))
 
 

@@ -5,13 +5,15 @@ reflected shock it is at rest, in the exact state of the Riemann problem of the 
 against its mirror.  Each wall (the mirror image, i.e. the symmetric tube; Lennard-Jones
 at D = 1 and at the fitted D; dynamic) is run at the book's spacing and at twice it, and
 ``calibrate.calibrate_wall`` fits D from two starts at twice it.  Writes
-``experiments/results/walls_1d.{csv,md,json}`` and ``wall_calibration.png``.
+``walls_1d.{csv,md,json}`` and ``wall_calibration.png``.
 
-    python experiments/walls_1d.py
+    python experiments/walls_1d.py [--out results/experiments]
+    python experiments/walls_1d.py --out experiments/results   # the tracked results
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import time
@@ -24,14 +26,16 @@ jax.config.update("jax_enable_x64", True)
 from jsph import calibrate as cal  # noqa: E402
 from jsph.scenes import shock_tube as st  # noqa: E402
 
-OUT = Path(__file__).parent / "results"
 FIELDS = ("rho", "v", "p", "e")
 
 
 def main() -> None:
-    OUT.mkdir(exist_ok=True)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
+    out = ap.parse_args().out
+    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    fit = cal.calibrate_wall(out=OUT, progress=lambda i, n, loss: print(i, n, loss, flush=True))
+    fit = cal.calibrate_wall(out=out, progress=lambda i, n, loss: print(i, n, loss, flush=True))
     fitted = fit["params_final"]["wall_d"]
     rows = []
     for n in (None, cal.WALL_PROBLEM.n_left):
@@ -60,11 +64,11 @@ def main() -> None:
             )
             print(rows[-1], flush=True)
     keys = ["wall", "n", *(f"l1_{k}" for k in FIELDS), "crossed", "steps", "wall_s", "error"]
-    with open(OUT / "walls_1d.csv", "w", newline="") as fh:
+    with open(out / "walls_1d.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    (OUT / "walls_1d.json").write_text(json.dumps(fit, indent=1))
+    (out / "walls_1d.json").write_text(json.dumps(fit, indent=1))
     lines = [
         "| wall | particles | L1 ρ | L1 v | L1 p | L1 e | through the wall | steps |",
         "|---|---|---|---|---|---|---|---|",
@@ -100,7 +104,7 @@ def main() -> None:
         f"max relative error {fit['grad_check']['max_rel_err']:.1e}. Total "
         f"{time.perf_counter() - t0:.0f} s.",
     ]
-    (OUT / "walls_1d.md").write_text("\n".join(lines) + "\n")
+    (out / "walls_1d.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

@@ -4,12 +4,13 @@ density diffusion (delta-SPH) and the laminar viscosity, against their reference
 Tank: the largest over frames after t = 0 of the interior mean |p - rho0 g (H - y)| / (rho0 g H),
 the largest kinetic energy, leaked.  Dam break: mean and max |Z_SPH - Z_exp| against
 Martin & Moyce (a = 1.125 in) and Koshizuka & Oka up to T = 3.  Each row also records the
-steps, the wall time and particle-steps per second.  Outputs:
-``experiments/results/water.{csv,md}`` (rewritten after every row) and the figures under
-``experiments/results/water/``.
+steps, the wall time and particle-steps per second.  Outputs, under ``--out`` (default
+``results/experiments``): ``water.{csv,md}`` (rewritten after every row) and the figures
+under ``water/``.
 
     python experiments/water.py            # about 15 min on 2 cores
     python experiments/water.py --quick    # the small rows only
+    python experiments/water.py --out experiments/results   # the tracked results
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from jsph import plot  # noqa: E402
 from jsph.scenes import dam_break as db  # noqa: E402
 from jsph.scenes import tank  # noqa: E402
 
-OUT = Path(__file__).parent / "results"
 SCHEMES = {
     "alpha 0.1": {},
     "alpha 0.1 + delta 0.1": {"delta": 0.1},
@@ -47,9 +47,9 @@ LABELS = {
 }  # fmt: skip
 
 
-def _write(rows: list[dict]) -> None:
-    OUT.mkdir(parents=True, exist_ok=True)
-    with open(OUT / "water.csv", "w", newline="") as f:
+def _write(rows: list[dict], out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "water.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
@@ -65,15 +65,16 @@ def _write(rows: list[dict]) -> None:
             f"{r['wall_s']:.1f} | {r['particle_steps_per_s']:.3g} |"
         )
     notes = "\n".join(f"- {k}: error = {a}; error 2 = {b}" for k, (a, b) in LABELS.items())
-    (OUT / "water.md").write_text("\n".join(lines) + "\n\n" + notes + "\n")
+    (out / "water.md").write_text("\n".join(lines) + "\n\n" + notes + "\n")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     args = ap.parse_args()
     rows: list[dict] = []
-    figs = OUT / "water"
+    figs = args.out / "water"
     for label, opts in SCHEMES.items():
         for dim, n, t_end in TANKS[:1] if args.quick else TANKS:
             cfg = tank.Tank(dim=dim, n=n, t_end=t_end, **opts)
@@ -86,7 +87,7 @@ def main() -> None:
                 "particle_steps_per_s": res["particle_steps_per_s"],
             })  # fmt: skip
             print(rows[-1], flush=True)
-            _write(rows)
+            _write(rows, args.out)
         runs = []
         for n in DAMS[:1] if args.quick else DAMS:
             t0 = time.perf_counter()
@@ -102,7 +103,7 @@ def main() -> None:
                 "particle_steps_per_s": r["particle_steps_per_s"],
             })  # fmt: skip
             print(rows[-1], f"({time.perf_counter() - t0:.0f} s)", flush=True)
-            _write(rows)
+            _write(rows, args.out)
         refs = {k: db.read_reference(k) for k in db.REFERENCES}
         tag = label.replace(" ", "_").replace("+", "").replace(".", "p")
         plot.dam_break_figure(figs, runs, refs, name=f"dam_break_{tag}")
