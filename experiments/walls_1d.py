@@ -3,8 +3,9 @@
 Gas at speed 1 streams onto a wall at x = 0 (``shock_tube.problem("wall")``); behind the
 reflected shock it is at rest, in the exact state of the Riemann problem of the inflow
 against its mirror.  Each wall (the mirror image, i.e. the symmetric tube; Lennard-Jones
-at D = 1 and at the fitted D; dynamic) is run at the book's spacing and at twice it, and
-``calibrate.calibrate_wall`` fits D from two starts at twice it.  Writes
+at D = 1 and at the fitted D; dynamic; the generalised wall of Adami et al.) is run at the
+book's spacing and at twice it, and ``calibrate.calibrate_wall`` fits D from two starts at
+twice it.  Writes
 ``walls_1d.{csv,md,json}`` and ``wall_calibration.png``.
 
     python experiments/walls_1d.py [--out results/experiments]
@@ -45,6 +46,7 @@ def main() -> None:
             "lj, D = 1": cfg,
             f"lj, D = {fitted:.3g} (fitted)": cfg.replace(wall_d=fitted),
             "dynamic": cfg.replace(wall="dynamic"),
+            "adami (generalised)": cfg.replace(wall="adami"),
         }
         for name, c in cases.items():
             try:

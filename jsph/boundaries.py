@@ -7,6 +7,15 @@ circular pipes) and which of the paper's three treatments are on; they combine f
   particles within r0, and take no part in the SPH sums.
 * ``dynamic``: wall particles stay fixed but take part in the density, pressure, viscosity
   and energy sums like fluid particles (their density and internal energy evolve).
+* ``dynamic`` with ``extrapolate`` (the generalised wall of Adami, Hu & Adams 2012): the wall
+  particles take part in the sums as dynamic ones do, but their pressure and internal
+  energy are not evolved: each step they are the fluid's nearby values, Shepard-weighted,
+  the pressure lifted hydrostatically under gravity (``physics.wall_extrapolation``); the
+  density follows from the EOS, and the mass with it at the particle's fixed volume m / rho,
+  so that a wall beside compressed gas weighs in the density sums as that gas does.  In the
+  viscous terms a wall particle moves with the fluid's extrapolated velocity mirrored
+  across the wall (``wall_velocity``): the wall stops the normal flow and lets the
+  tangential slip (no-slip planes: reversed whole).
 * ``ghost``: fluid particles within reach of a surface are mirrored across it with the same
   field values and the normal velocity reversed; the images enter the sums as neighbours.
   Sources are chosen when the neighbour list is rebuilt (with the skin, so an image stays
@@ -41,6 +50,7 @@ __all__ = [
     "sized_for",
     "lj_acceleration",
     "lj_frequency",
+    "wall_velocity",
     "beyond",
     "outside",
 ]
@@ -96,6 +106,8 @@ class Walls:
     ----------
     surfaces : planes and pipes bounding the fluid.
     lj, dynamic, ghost : the treatments (any combination; see the module docstring).
+    extrapolate : dynamic wall particles take the fluid's extrapolated state (Adami et al.
+        2012) instead of evolving their own; needs ``dynamic`` and excludes ``ghost``.
     n1, n2 : exponents of eq. (12), n1 > n2 (12 and 4 as in Liu & Liu 2003).
     ghost_capacity : image slots per image type (set by the scene from its layout): one
         number for every type, or a tuple with one per type of ``image_types`` (a box's
@@ -111,6 +123,7 @@ class Walls:
     lj: bool = False
     dynamic: bool = False
     ghost: bool = False
+    extrapolate: bool = False
     n1: int = 12
     n2: int = 4
     ghost_capacity: int | tuple[int, ...] = 0
@@ -123,6 +136,8 @@ class Walls:
             object.__setattr__(self, "reflect", every)
         if not self.n1 > self.n2:
             raise ValueError(f"eq. (12) needs n1 > n2, got n1={self.n1}, n2={self.n2}")
+        if self.extrapolate and not (self.dynamic and not self.ghost):
+            raise ValueError("extrapolate (the generalised wall) needs dynamic=True, ghost=False")
         if self.ghost and not self.ghost_reach > 0:
             raise ValueError("ghost walls need ghost_reach > 0")
         for i, surf in enumerate(self.surfaces):
@@ -450,6 +465,24 @@ def lj_frequency(pairs_dx, pairs_r, pairs_dv, wall_pair, d_strength, r0, n1: int
     w = jnp.where(wall_pair & (pairs_r < 2 * r0), jax.nn.relu(closing) * n1 / r0, 0.0)
     k = jnp.maximum(k, w * w)  # no sqrt at 0 below: finite gradients
     return jnp.sqrt(jnp.maximum(jnp.max(k, axis=1), 1e-300))
+
+
+def wall_velocity(walls: Walls, x: Array, v: Array) -> Array:
+    """The velocity a generalised wall particle at ``x`` shows the fluid in the viscous
+    terms, from the fluid's extrapolated velocity ``v`` (Adami et al. 2012, eq. 23, the wall
+    at rest): its mirror across each surface the particle lies beyond (free slip: the normal
+    part reversed, the tangential kept, as a ghost image's), or -v beyond a no-slip plane."""
+    out = v
+    no_slip = jnp.zeros(x.shape[0], bool)
+    for s in walls.surfaces:
+        if periodic(s):
+            continue
+        past = s.distance(x) < 0
+        if isinstance(s, Plane) and s.no_slip:
+            no_slip = no_slip | past
+        else:
+            out = jnp.where(past[:, None], _reflect(s, x, out)[1], out)
+    return jnp.where(no_slip[:, None], -v, out)
 
 
 def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array, Array, Array]:

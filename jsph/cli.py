@@ -181,9 +181,10 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", choices=("book", "centred"), help="initial particle layout")
     _add_backend_option(p, "not with the switch, continuity density or conductivity")
     p.add_argument("--window", type=_floats(2), metavar="A,B", help="L1 window (-0.4,0.4)")
-    p.add_argument("--wall", nargs="?", const="lj", choices=("none", "lj", "dynamic"),
+    p.add_argument("--wall", nargs="?", const="lj", choices=("none", "lj", "dynamic", "adami"),
                    help="a reflecting wall at x = 0 in place of the right side (with --problem "
-                   "wall: lj, the default there; dynamic; none); for calibrate, --wall alone "
+                   "wall: lj, the default there; dynamic; adami, the generalised wall of Adami "
+                   "et al. 2012; none); for calibrate, --wall alone "
                    "fits the LJ wall's D")  # fmt: skip
     p.add_argument("--wall-d", type=float, help="eq. (12) strength D of an lj wall (1)")
     p.add_argument("--wall-r0", type=float, help="eq. (12) range r0 of an lj wall (spacing)")
@@ -755,7 +756,7 @@ def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
     if cfg is None:
         cfg = tank.Tank(
             n=args.n, t_end=args.t_end, alpha=args.alpha, dim=args.dim, settle=args.settle,
-            dtype=dtype, **_search(args),
+            dtype=dtype, boundary=args.boundary, **_search(args),
         )  # fmt: skip
     cfg.validate()
     res = _with_progress(args, "hydrostatic", lambda bar: tank.run(cfg, out=args.out, progress=bar))
@@ -790,6 +791,7 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
             tank_length=args.tank_length,
             alpha=args.alpha,
             dtype=_precision(args),
+            boundary=args.boundary,
             **_search(args),
         )
     else:
@@ -959,6 +961,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_water_wall_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--boundary", choices=("ghost", "adami"), default="ghost",
+                   help="the tank's walls: ghost (mirror images, the default) or adami (wall "
+                   "particles with the water's pressure extrapolated)")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jsph", description="jsph: differentiable SPH in JAX")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -968,7 +976,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_restart_option(p)
     p.set_defaults(func=cmd_shock_tube)
     p = sub.add_parser("pipe-shock-tube", help="the 3D shock tube in a pipe with walls")
-    p.add_argument("--boundary", help="ghost (default), dynamic, lj, lj+ghost, lj+dynamic")
+    p.add_argument("--boundary", help="ghost (default), dynamic, adami, lj, lj+ghost, lj+dynamic")
     p.add_argument("--scale", type=float, help="particle-count multiplier (1: 50 000 moving)")
     p.add_argument("--radius", type=float, help="pipe radius R (0.02)")
     p.add_argument("--kernel", choices=("cubic", "quintic", "wendland", "gaussian"),
@@ -1014,6 +1022,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dim", type=int, default=2, help="2 or 3 (3: a cubic tank)")
     p.add_argument("--settle", type=float, default=0.2,
                    help="seconds of damped settling before the measured run (0.2)")  # fmt: skip
+    _add_water_wall_option(p)
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_hydrostatic)
@@ -1022,6 +1031,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end-T", type=float, default=3.0, help="end in T = t sqrt(2g/a) (3)")
     p.add_argument("--tank-length", type=float, default=5.0, help="tank length / a (5)")
     p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
+    _add_water_wall_option(p)
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_dam_break)

@@ -139,6 +139,7 @@ class Forces(NamedTuple):
     m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
     p_cols: Array  # pressures of the neighbour columns (images: hydrostatic, see below)
     rho_cols: Array  # densities of the neighbour columns
+    wall: tuple | None = None  # generalised walls: the (rho, e, m) the forces were taken at
 
 
 def n_rows(scene: Scene, p: Particles) -> int:
@@ -196,8 +197,9 @@ def _columns(scene: Scene, search, p: Particles, nbrs, h: Array):
 
 
 def _evolves(scene: Scene, p: Particles) -> Array:
-    """Particles whose density and energy evolve: the mobile ones, and dynamic walls."""
-    if scene.walls is not None and scene.walls.dynamic:
+    """Particles whose density and energy evolve: the mobile ones, and dynamic walls (but
+    not generalised ones, whose state is extrapolated)."""
+    if scene.walls is not None and scene.walls.dynamic and not scene.walls.extrapolate:
         return p.mobile | (p.kind == bd.WALL)
     return p.mobile
 
@@ -245,25 +247,58 @@ def state_columns(scene: Scene, p: Particles, cols, xa: Array, pres: Array, rho:
 def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Forces, Any]:
     """Density (summation form), pressure and acceleration at the state ``p``.
 
-    Returns the forces and the updated neighbour list.
+    Returns the forces and the updated neighbour list.  With generalised walls
+    (``Walls.extrapolate``) the wall particles' state is extrapolated from the fluid first,
+    and ``Forces.wall`` carries it.
     """
-    n = p.n
     h = smoothing_length(scene, p)
     nbrs, xa, va, cols, cols_v, m_cols = _columns(scene, search, p, nbrs, h)
     walls = scene.walls
     include = None
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
+    if walls is not None and walls.extrapolate:  # no ghost images: the columns are the points
+        p, va = extrapolated_walls(scene, p, h, nbrs.idx)
+        f = _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, p.m, include)
+        return f._replace(wall=(p.rho, p.e, p.m)), nbrs
+    return _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, m_cols, include), nbrs
+
+
+def extrapolated_walls(scene: Scene, p: Particles, h: Array, idx: Array):
+    """The state with the wall particles' pressure and internal energy extrapolated from the
+    fluid (``physics.wall_extrapolation``), their density from the EOS, their mass at their
+    fixed volume m / rho; and the velocities the viscous terms see (the walls':
+    ``boundaries.wall_velocity``).  A wall particle with no fluid in reach keeps its state."""
+    pairs = physics.geometry(p.x, h, idx, scene.kernel, scene.dim)
+    eos = eos_of(scene, p.phase)
+    g = None if scene.gravity is None else _gravity(scene, p.x.dtype)
+    pres = eos.pressure(p.rho, p.e)
+    fluid = p.kind == bd.FLUID
+    den, (p_w, e_w, v_w), lift = physics.wall_extrapolation(
+        pairs, fluid, (pres, p.e, p.v), p.rho, g
+    )
+    wall = (p.kind == bd.WALL) & (den > 0)
+    e = jnp.where(wall, e_w, p.e)
+    rho = jnp.where(wall, eos.density(p_w + lift, e), p.rho)
+    va = jnp.where(wall[:, None], bd.wall_velocity(scene.walls, p.x, v_w), p.v)
+    return p._replace(rho=rho, e=e, m=jnp.where(wall, rho * (p.m / p.rho), p.m)), va
+
+
+def _forces_at(scene: Scene, p: Particles, params: Params, h, nbrs, xa, va, cols, cols_v,
+               m_cols, include) -> Forces:  # fmt: skip
+    """``forces`` once the list is up to date: the walker that covers the scene."""
+    n = p.n
+    walls = scene.walls
     if scene.native:
         mirror = getattr(grid_list(nbrs), "mirror", None)  # each pair once, where kept
         return _native_forces(scene, p, params, h, nbrs.idx, xa, va, cols, cols_v, m_cols,
-                              include, mirror), nbrs  # fmt: skip
+                              include, mirror)  # fmt: skip
     if pair_once(scene, nbrs):
         return _pair_once_forces(scene, p, params, h, grid_list(nbrs), xa, va, cols, cols_v,
-                                 m_cols), nbrs  # fmt: skip
+                                 m_cols)  # fmt: skip
     if blocked(scene):
         out = _blocked_forces(scene, p, params, h, nbrs.idx, xa, va, cols, m_cols, include)
-        return Forces(*out[:-2], cols, cols_v, m_cols, *out[-2:]), nbrs
+        return Forces(*out[:-2], cols, cols_v, m_cols, *out[-2:])
     pairs = physics.geometry(xa, cols(h), nbrs.idx, scene.kernel, scene.dim, include)
     nr = nbrs.idx.shape[0]
     rho = p.rho
@@ -365,7 +400,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     return Forces(
         pairs, t_ab, pres, rho, h, dv, dt_rule, limit, dav, pi, gh, omega, None,
         cols, cols_v, m_cols, pc, rc,
-    ), nbrs  # fmt: skip
+    )  # fmt: skip
 
 
 def _switch_rate(p: Particles, drho_dt: Array, rho, h, c, params: Params) -> Array:
@@ -769,8 +804,18 @@ def _blocked_sum(f: Forces, g: Array, v: Array) -> Array:
 def evaluate(scene: Scene, search, p: Particles, nbrs, params: Params):
     """All rates at the state ``p``: particles with rho, h, dv, de, drho set, the list, dt."""
     f, nbrs = forces(scene, search, p, nbrs, params)
-    de, drho = heating(scene, f, p, p.v, params)
-    return p._replace(rho=f.rho, h=f.h, dv=f.dv, de=de, drho=drho), nbrs, f.dt_rule
+    de, drho = heating(scene, f, _with_walls(p, f), p.v, params)
+    q = _with_walls(p._replace(rho=f.rho, h=f.h, dv=f.dv, de=de, drho=drho), f)
+    return q, nbrs, f.dt_rule
+
+
+def _with_walls(p: Particles, f: Forces) -> Particles:
+    """``p`` with the generalised walls' state that ``f`` was evaluated at (else ``p``)."""
+    if f.wall is None:
+        return p
+    wall = p.kind == bd.WALL
+    rho, e, m = (jnp.where(wall, a, b) for a, b in zip(f.wall, (p.rho, p.e, p.m), strict=True))
+    return p._replace(rho=rho, e=e, m=m)
 
 
 def _dt_limit(scene, h, c, mu_max, dv, mob, alpha, beta, lj_rate=None) -> Array:
@@ -833,7 +878,7 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
         )
         f, nbrs = forces(scene, search, half, carry.nbrs, params)
         v_new = p.v + dt * f.dv
-        de, drho = heating(scene, f, half, 0.5 * (p.v + v_new), params)
+        de, drho = heating(scene, f, _with_walls(half, f), 0.5 * (p.v + v_new), params)
         rho_new = f.rho if scene.density == "summation" else p.rho + dt * drho
         q = p._replace(
             x=half.x + 0.5 * dt * v_new,
@@ -848,6 +893,7 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
         )
         if scene.switch:
             q = q._replace(av=jnp.clip(p.av + dt * f.dav, params.alpha_min, params.alpha))
+        q = _with_walls(q, f)
         reflections = carry.reflections
         through = carry.through | (active & _beyond(scene, q))
         if scene.walls is not None and scene.walls.reflect:  # a non-empty tuple

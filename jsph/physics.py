@@ -26,6 +26,7 @@ __all__ = [
     "geometry",
     "summation_density",
     "continuity_rate",
+    "wall_extrapolation",
     "pressure_term",
     "viscosity",
     "momentum_rate",
@@ -126,6 +127,44 @@ def summation_density(pairs: Pairs, m: Array, h: Array, kernel: Kernel, dim: int
     hr = rows(h, pairs)
     self_w = kernel.w(jnp.zeros_like(hr), hr, dim)
     return rows(m, pairs) * self_w + _sum(gather(m, pairs.j) * pairs.w, pairs.mask)
+
+
+def wall_extrapolation(
+    pairs: Pairs, source: Array, values: tuple[Array, ...], rho: Array, g: Array | None = None
+) -> tuple[Array, tuple[Array, ...], Array]:
+    """The fluid's fields extrapolated to each row, Shepard-weighted (Adami, Hu & Adams 2012,
+    eqs. 22 and 27): for each field f,
+
+        f_w = sum_b f_b W_wb / sum_b W_wb,
+        p_w = (sum_b p_b W_wb + g . sum_b rho_b x_wb W_wb) / sum_b W_wb,
+
+    the sums over the columns b marked ``source`` (the fluid), x_wb = x_w - x_b.  The second
+    term is the hydrostatic lift of the wall's pressure under gravity g (the wall at rest).
+
+    Args:
+        pairs: the rows' geometry (``geometry``).
+        source: [M] bool, the columns extrapolated from.
+        values: column fields to extrapolate, [M] or [M, d] each.
+        rho: [M] the columns' densities (the hydrostatic term).
+        g: [d] gravity, or None.
+
+    Returns:
+        (sum_b W_wb [R], the extrapolated fields ([R] or [R, d]), the hydrostatic term [R] to add to
+        an extrapolated pressure; 0 where no source is in reach).
+    """
+    w = jnp.where(gather(source, pairs.j), pairs.w, 0.0)
+    den = _sum(w, pairs.mask)
+    safe = jnp.where(den > 0, den, 1.0)
+
+    def mean(f):  # a scalar field [M] or a vector field [M, d]
+        wf = w if f.ndim == 1 else w[..., None]
+        return _sum(gather(f, pairs.j) * wf, pairs.mask) / (safe if f.ndim == 1 else safe[:, None])
+
+    out = tuple(mean(f) for f in values)
+    lift = jnp.zeros_like(den)
+    if g is not None:
+        lift = _sum(gather(rho, pairs.j) * w * jnp.sum(pairs.dx * g, axis=-1), pairs.mask) / safe
+    return den, out, lift
 
 
 def continuity_rate(pairs: Pairs, m: Array, v: Array) -> Array:

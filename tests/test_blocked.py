@@ -14,7 +14,9 @@ from jsph import neighbours as nb
 from jsph.scenes import box, layers
 
 
-@pytest.mark.parametrize("boundary, energy_form", [("ghost", "own"), ("lj+dynamic", "symmetric")])
+@pytest.mark.parametrize(
+    "boundary, energy_form", [("ghost", "own"), ("lj+dynamic", "symmetric"), ("adami", "own")]
+)
 @pytest.mark.slow
 def test_blocked_forces_match_whole_arrays(boundary, energy_form):
     scene, p, params, search = box.build(dim=2, n=12, boundary=boundary, pair_once=False)
@@ -27,7 +29,7 @@ def test_blocked_forces_match_whole_arrays(boundary, energy_form):
     a = integrate.run(whole, p, params, t_end=0.03, search=search)
     b = integrate.run(parts, p, params, t_end=0.03, search=search)
     assert a.steps == b.steps > 3
-    for k in ("x", "v", "e", "rho"):
+    for k in ("x", "v", "e", "rho", "m"):  # m: a generalised wall's changes
         np.testing.assert_allclose(
             getattr(b.particles, k), getattr(a.particles, k), rtol=1e-12, atol=1e-14
         )

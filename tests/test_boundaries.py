@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jsph import boundaries as bd
-from jsph import cli, integrate
+from jsph import cli, exact, integrate
 from jsph.scenes import box
 from jsph.scenes import pipe_shock_tube as pst
 from jsph.scenes import shock_tube as st
@@ -94,7 +94,10 @@ def test_box_corner_gets_face_and_corner_images():
 # density deficient (the kernel is truncated), which drives a transient of 0.74 (measured;
 # without eq. (12)'s rate in the step, 0.42 in 62 steps, but 0.66 at CFL 0.1 and 0.05: the
 # long steps had cut the wall collisions short).
-@pytest.mark.parametrize(("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3), ("lj", 0.85)])
+# The generalised wall (adami): 8.9e-5 (dynamic 3.9e-5).
+@pytest.mark.parametrize(
+    ("boundary", "vmax"), [("ghost", 1e-12), ("dynamic", 1e-3), ("adami", 1e-3), ("lj", 0.85)]
+)
 @pytest.mark.slow
 def test_gas_at_rest_stays_at_rest_in_a_box(boundary, vmax):
     scene, p, params, search = box.build(dim=2, n=16, boundary=boundary)
@@ -130,6 +133,62 @@ def test_reflected_shock_on_an_lj_wall_holds_and_matches_the_exact_state():
     assert res["crossed"] == 0 and res["leaked"] == 0
     # measured: L1 rho 0.0115, v 3.7e-5 (the mirror-image wall: 0.0047, 1.4e-5)
     assert res["l1"]["rho"] < 0.02 and res["l1"]["v"] < 1e-3
+
+
+def test_reflected_shock_on_a_generalised_wall_holds_and_matches_the_exact_state():
+    """The generalised wall (the gas's pressure and energy extrapolated onto the wall
+    particles, their mass at fixed volume): the shocked gas at rest, none through, and the
+    wall particles carrying the gas's state beside them."""
+    res = st.run(st.problem("wall", wall="adami"))
+    assert res["crossed"] == 0 and res["leaked"] == 0
+    # measured: L1 rho 0.00466, v 2.4e-5, p 0.00274; the mirror image (the symmetric tube)
+    # 0.00471, 1.4e-5, 0.00188; the dynamic wall 0.089, 0.077, 0.21
+    assert res["l1"]["rho"] < 0.007 and res["l1"]["v"] < 1e-4 and res["l1"]["p"] < 0.004
+    last = res["frames"][-1]
+    x = last["x"][:, 0]
+    wall = ~last["mobile"] & (x > 0) & (x < 2 * last["h"])  # within the fluid's reach
+    star = exact.star_state(*st.problem("wall").riemann())  # the gas at rest behind the shock
+    assert wall.sum() >= 2
+    # the pressure is what is extrapolated: measured 3.067, 3.084 against p* = 2.927, as the
+    # last gas particle's (3.084): the wall's lattice keeps the inflow's spacing, twice the
+    # shocked gas's, and the density sum beside it overshoots
+    p_wall = 0.4 * last["rho"][wall] * last["e"][wall]
+    np.testing.assert_allclose(p_wall, star.p, rtol=0.1)
+
+
+def test_wall_extrapolation_is_shepard_with_the_hydrostatic_lift():
+    """Adami et al.'s eq. (27) on a column of fluid above two wall points: a uniform field
+    comes back unchanged, a linear one as the kernel-weighted mean of its sources, and the
+    pressure gains rho g . (x_w - x_b) per source."""
+    from jsph import kernels, physics
+
+    x = jnp.array([[0.0, -0.1], [0.0, -0.05], [0.0, 0.05], [0.0, 0.1], [0.0, 0.15]])
+    source = jnp.array([False, False, True, True, True])  # the first two are wall points
+    idx = jnp.array([[1, 2, 3, 4], [0, 2, 3, 4], [0, 1, 3, 4], [0, 1, 2, 4], [0, 1, 2, 3]])
+    h = jnp.full(5, 0.12)  # support 0.24: each wall point reaches two or three sources
+    pairs = physics.geometry(x, h, idx, kernels.CubicSpline(), 2)
+    ones, lin, rho = jnp.ones(5), x[:, 1], jnp.full(5, 2.0)
+    g = jnp.array([0.0, -9.81])
+    den, (u, y), lift = physics.wall_extrapolation(pairs, source, (ones, lin), rho, g)
+    w = np.where(np.asarray(source)[np.asarray(idx)], np.asarray(pairs.w), 0.0)
+    np.testing.assert_allclose(u[:2], 1.0, rtol=1e-14)
+    np.testing.assert_allclose(den, w.sum(1), rtol=1e-14)
+    mean_y = (w * np.asarray(lin)[np.asarray(idx)]).sum(1) / w.sum(1)
+    np.testing.assert_allclose(y[:2], mean_y[:2], rtol=1e-14)
+    # lift = rho g . (x_w - <x_b>): g points down, the sources lie above: the wall's p is higher
+    np.testing.assert_allclose(lift[:2], 2.0 * 9.81 * (mean_y[:2] - np.asarray(x[:2, 1])),
+                               rtol=1e-12)  # fmt: skip
+    assert float(lift[0]) > float(lift[1]) > 0
+
+
+def test_generalised_wall_options_are_checked():
+    with pytest.raises(ValueError, match="extrapolate"):
+        bd.Walls(surfaces=(bd.Plane(0, 0.0, 1),), extrapolate=True)
+    with pytest.raises(ValueError, match="extrapolate"):
+        bd.Walls(surfaces=(bd.Plane(0, 0.0, 1),), dynamic=True, ghost=True, ghost_reach=0.1,
+                 extrapolate=True)  # fmt: skip
+    with pytest.raises(ValueError, match="one of dynamic, adami"):
+        box.build(dim=2, n=8, boundary="dynamic+adami")
 
 
 def test_a_leak_through_a_dynamic_wall_is_counted():
@@ -197,6 +256,7 @@ def _still_pipe(boundary):
     [
         ("ghost", 0.15),
         ("dynamic", 0.02),
+        ("adami", 0.02),  # measured 0.0092, none across r = R
         ("lj+ghost", 0.15),
         ("lj+dynamic", 0.02),
         pytest.param(

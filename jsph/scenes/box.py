@@ -1,8 +1,8 @@
 """A uniform ideal gas at rest in a closed box (2D or 3D): the walls' rest test.
 
 The fluid fills [0, 1]^dim on a square (cubic) lattice of spacing s = 1 / n, half a spacing
-inside the wall planes; wall particles (``lj``, ``dynamic``) continue the lattice outwards
-as deep as the kernel support.  A wall treatment that works keeps the gas at rest.
+inside the wall planes; wall particles (``lj``, ``dynamic``, ``adami``) continue the lattice
+outwards as deep as the kernel support.  A wall treatment that works keeps the gas at rest.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from ..boundaries import FLUID, WALL, Plane, Walls
 from ..eos import IdealGas
 from ..scene import Scene
 from ..state import Params, Particles
+from .common import wall_lattice
 
 __all__ = ["build"]
 
@@ -57,8 +58,11 @@ def build(
     if n < 4:
         raise ValueError(f"need at least 4 particles across, got n={n}")
     tr = set(boundary.split("+"))
-    if not tr <= {"ghost", "dynamic", "lj"}:
-        raise ValueError(f"boundary must combine ghost, dynamic, lj; got {boundary!r}")
+    if not tr <= {"ghost", "dynamic", "adami", "lj"} or {"dynamic", "adami"} <= tr:
+        raise ValueError(
+            f"boundary must combine ghost, lj and one of dynamic, adami; got {boundary!r}"
+        )
+    layered = bool(tr & {"dynamic", "adami"})  # wall layers as deep as the kernel support
     kern = kernels.CubicSpline()
     s = 1.0 / n
     h = eta * s
@@ -66,11 +70,9 @@ def build(
     ticks = (np.arange(n) + 0.5) * s
     fluid = np.array(list(itertools.product(ticks, repeat=dim)))
     pts, kinds = [fluid], [np.full(len(fluid), FLUID)]
-    if tr & {"lj", "dynamic"}:
-        layers = int(np.ceil(supp / s)) if "dynamic" in tr else 2
-        ext = (np.arange(-layers, n + layers) + 0.5) * s
-        allp = np.array(list(itertools.product(ext, repeat=dim)))
-        wall = allp[np.any((allp < 0) | (allp > 1), axis=1)]
+    if layered or "lj" in tr:
+        layers = int(np.ceil(supp / s)) if layered else 2
+        wall = wall_lattice((n,) * dim, s, layers)
         pts.append(wall)
         kinds.append(np.full(len(wall), WALL))
     x = np.concatenate(pts)
@@ -99,7 +101,8 @@ def build(
     walls = Walls(
         surfaces=surfaces,
         lj="lj" in tr,
-        dynamic="dynamic" in tr,
+        dynamic=layered,
+        extrapolate="adami" in tr,
         ghost="ghost" in tr,
         ghost_reach=reach if "ghost" in tr else 0.0,
     )

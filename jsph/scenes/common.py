@@ -1,7 +1,8 @@
 """Set-up and measures that several water and two-phase scenes share (not a scene itself).
 
-``water_box`` lays water in an open ghost-walled tank (the tank and the dam break),
-``ghost_box_search`` sizes the search of a ghost-walled box (every water and two-phase
+``water_box`` lays water in an open tank (the tank and the dam break) with ghost or
+generalised walls, ``wall_lattice`` lays the wall particles around a box (the gas box and
+the tank), ``ghost_box_search`` sizes the search of a walled box (every water and two-phase
 box), ``check_water_terms`` validates the dissipation options of a water configuration, and
 ``interpenetrated`` counts the particles that crossed into another fluid (the two-phase
 scenes).  A scene imports these from here, never from a sibling scene.
@@ -14,12 +15,20 @@ import numpy as np
 
 from .. import kernels
 from .. import neighbours as nb
-from ..boundaries import Plane, Walls, sized_for
+from ..boundaries import FLUID, WALL, Plane, Walls, sized_for
 from ..eos import Cole
 from ..scene import Scene
 from ..state import Params, Particles
 
-__all__ = ["check_water_terms", "ghost_box_search", "water_box", "interpenetrated"]
+__all__ = [
+    "check_water_terms",
+    "ghost_box_search",
+    "wall_lattice",
+    "water_box",
+    "interpenetrated",
+]
+
+WATER_WALLS = ("ghost", "adami")
 
 
 def check_water_terms(cfg) -> None:
@@ -46,6 +55,18 @@ def ghost_box_search(extent: tuple[float, ...], h: float, kern, kind: str = "gri
     return nb.choose(search, kind), reach
 
 
+def wall_lattice(cells: tuple[int, ...], spacing: float, layers: int, open_top: bool = False):
+    """The points of a lattice of cell centres (``spacing``) in ``layers`` layers around the
+    box [0, cells[k] spacing] on every axis k; with ``open_top`` none above the box (the last
+    axis).  The box's own cells hold the fluid on the same lattice."""
+    axes = [(np.arange(-layers, c + layers) + 0.5) * spacing for c in cells]
+    if open_top:
+        axes[-1] = (np.arange(-layers, cells[-1]) + 0.5) * spacing
+    pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(cells))
+    inside = np.all((pts > 0) & (pts < np.asarray(cells) * spacing), axis=1)
+    return pts[~inside]
+
+
 def water_box(
     *,
     dim: int,
@@ -63,12 +84,16 @@ def water_box(
     headroom: float = 1.5,
     at_rest: bool = True,
     search: str = "grid",
+    boundary: str = "ghost",
 ):
     """Water on a lattice filling [0, fluid[k]] on every axis, in an open-topped tank.
 
-    The last axis is vertical (gravity -g along it).  Ghost walls stand at 0 and
-    ``tank[k]`` on each horizontal axis k and at 0 on the vertical one; the top is free.
-    ``at_rest``: the water stays near its layout, so the image slots are sized for it
+    The last axis is vertical (gravity -g along it).  Walls stand at 0 and ``tank[k]`` on
+    each horizontal axis k and at 0 on the vertical one; the top is free.  ``boundary``:
+    ``"ghost"`` (mirror images) or ``"adami"`` (generalised walls: wall particles on the
+    fluid's lattice, as deep as the kernel support, up to ``headroom`` x the water's height,
+    with the water's pressure extrapolated, ``Walls.extrapolate``).  ``at_rest``: the water
+    stays near its layout, so ghost image slots are sized for it
     (``boundaries.sized_for``); otherwise every image type gets one slot per particle.
     ``search``: the neighbour search (``neighbours.choose``).
     Cole's EOS (eq. 13), continuity density (eq. 7), no energy equation, artificial
@@ -88,6 +113,16 @@ def water_box(
     h = eta * spacing
     extent = tuple(tank[: dim - 1]) + (headroom * fluid[-1],)
     search, reach = ghost_box_search(extent, h, kern, search)
+    if boundary not in WATER_WALLS:
+        raise ValueError(f"boundary must be one of {WATER_WALLS}, got {boundary!r}")
+    kind = np.full(len(x), FLUID)
+    if boundary == "adami":
+        cells = tuple(int(round(e / spacing)) for e in extent[:-1])
+        cells += (int(np.ceil(extent[-1] / spacing)),)
+        wall = wall_lattice(cells, spacing, int(np.ceil(kern.support * h / spacing)), True)
+        x = np.concatenate([x, wall])
+        rho = np.concatenate([rho, np.full(len(wall), rho0)])  # extrapolated from the first step
+        kind = np.concatenate([kind, np.full(len(wall), WALL)])
     particles = Particles.create(
         x=jnp.asarray(x, dt_),
         v=jnp.zeros(x.shape, dt_),
@@ -95,14 +130,21 @@ def water_box(
         e=0.0,
         m=m,
         h=h,
+        mobile=kind == FLUID,
+        kind=kind,
     )
     surfaces = []
     for k in range(dim - 1):
         surfaces += [Plane(k, 0.0, 1), Plane(k, tank[k], -1)]
     surfaces.append(Plane(dim - 1, 0.0, 1))
-    walls = Walls(surfaces=tuple(surfaces), ghost=True, ghost_capacity=len(x), ghost_reach=reach)
-    if at_rest:
-        walls = sized_for(walls, x)
+    if boundary == "adami":
+        walls = Walls(surfaces=tuple(surfaces), dynamic=True, extrapolate=True)
+    else:
+        walls = Walls(
+            surfaces=tuple(surfaces), ghost=True, ghost_capacity=len(x), ghost_reach=reach
+        )
+        if at_rest:
+            walls = sized_for(walls, x)
     scene = Scene(
         dim=dim,
         kernel=kern,

@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import integrate, io, plot
 from .. import neighbours as nb
-from .common import check_water_terms, water_box
+from .common import WATER_WALLS, check_water_terms, water_box
 
 __all__ = ["DamBreak", "REFERENCES", "read_reference", "build", "front", "front_error", "run"]
 
@@ -60,9 +60,12 @@ class DamBreak:
     nu: float | None = None  # laminar kinematic viscosity in m^2/s (None: off)
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
+    boundary: str = "ghost"  # "ghost" (mirror images) or "adami" (generalised wall particles)
 
     def validate(self) -> None:
         nb.check_search(self.search)
+        if self.boundary not in WATER_WALLS:
+            raise ValueError(f"boundary must be one of {WATER_WALLS}, got {self.boundary!r}")
         if self.n < 4:
             raise ValueError(f"need at least 4 particles across the column, got n={self.n}")
         for name in ("a", "height_ratio", "g", "rho0", "c_factor", "t_end_T", "eta"):
@@ -103,6 +106,7 @@ def build(cfg: DamBreak):
         headroom=1.2,
         at_rest=False,
         search=cfg.search,
+        boundary=cfg.boundary,
     )
 
 

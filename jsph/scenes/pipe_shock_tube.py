@@ -10,8 +10,9 @@ Layout (z is the pipe axis, the diaphragm at z = 0, the pipe z in [-0.6, 0.6]):
   the fluid's volume ends at the wall surface r = R and its mean density is the given one;
 * beyond each end, a layer of fixed fluid particles in the initial state (as the 1D
   ``ends="fixed"``), as deep as the kernel support, so the ends neither expand nor leak;
-* wall particles (for ``lj`` and ``dynamic``): the next lattice points outwards, as thick
-  as the kernel support for ``dynamic`` and two spacings for ``lj`` alone; ``ghost``
+* wall particles (for ``lj``, ``dynamic`` and ``adami``, the generalised wall of Adami et
+  al. 2012, ``Walls.extrapolate``): the next lattice points outwards, as thick as the
+  kernel support for ``dynamic`` and ``adami`` and two spacings for ``lj`` alone; ``ghost``
   mirrors the fluid across r = R and needs no wall particles (and reflects particles that
   cross r = R, counting them).  With every treatment the end planes z = +-L reflect
   particles back into the pipe (the fixed end layers alone let them through at the wall).
@@ -52,7 +53,7 @@ __all__ = [
     "frame_fields",
 ]
 
-BOUNDARIES = ("ghost", "dynamic", "lj", "lj+ghost", "lj+dynamic")
+BOUNDARIES = ("ghost", "dynamic", "adami", "lj", "lj+ghost", "lj+dynamic")
 
 
 @dataclass(frozen=True)
@@ -242,13 +243,14 @@ def build(cfg: PipeShockTube):
     supp = kern.support * max(h_l, h_r)  # the largest interaction radius at t = 0
     R, L = cfg.radius, cfg.length
     tr = cfg.treatments
-    thick = kern.support * 1.05 if "dynamic" in tr else 2.0  # in h, or in spacings
+    layered = bool(tr & {"dynamic", "adami"})  # wall layers as deep as the kernel support
+    thick = kern.support * 1.05 if layered else 2.0  # in h, or in spacings
     groups = []  # (points, rho, e, h, mobile, kind)
     a_l, a_r = s_l * 4 ** (1 / 3), s_r * 4 ** (1 / 3)
     z_l, z_r = -a_l / 4, a_r / 4  # lattice planes a quarter cube off the diaphragm
 
     def add(z0, z1, s, rho, p_gas, h, mobile, origin_z):
-        depth = thick * (h if "dynamic" in tr else s) if tr & {"lj", "dynamic"} else 0.0
+        depth = thick * (h if layered else s) if layered or "lj" in tr else 0.0
         fluid, wall = _side(z0, z1, s, R, depth, origin_z)
         e = p_gas / ((cfg.gamma - 1) * rho)
         groups.append((fluid, rho, e, h, mobile, FLUID))
@@ -281,7 +283,7 @@ def build(cfg: PipeShockTube):
     skin = cfg.skin * max(h_l, h_r)
     # headroom for h growing where the gas expands, and (LJ walls alone) where the
     # truncated kernel leaves the near-wall density deficient
-    r_cut = supp * (1.3 if tr & {"ghost", "dynamic"} else 2.0)
+    r_cut = supp * (1.3 if layered or "ghost" in tr else 2.0)
     search_reach = r_cut + skin
     walls = None
     # the end planes reflect (the fixed end layers alone let particles through at the
@@ -298,7 +300,8 @@ def build(cfg: PipeShockTube):
     walls = Walls(
         surfaces=surfaces,
         lj="lj" in tr,
-        dynamic="dynamic" in tr,
+        dynamic=layered,
+        extrapolate="adami" in tr,
         ghost=ghost,
         ghost_capacity=cap if ghost else 0,
         ghost_reach=search_reach if ghost else 0.0,

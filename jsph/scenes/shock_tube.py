@@ -45,7 +45,7 @@ FIELDS = ("rho", "v", "p", "e")
 ENDS = ("free", "fixed")
 LAYOUTS = ("book", "centred")
 ENERGY_FORMS = ("symmetric", "own")
-WALLS = ("none", "lj", "dynamic")
+WALLS = ("none", "lj", "dynamic", "adami")
 
 
 @dataclass(frozen=True)
@@ -84,9 +84,11 @@ class ShockTube:
         layers of wall particles continuing the lattice beyond x = 0 that repel the gas by
         eq. (12) with strength ``wall_d`` and range ``wall_r0`` (None: the spacing), or
         ``"dynamic"``, layers as deep as the kernel support whose density and pressure
-        evolve like the gas's.  The exact solution is that of the Riemann problem of the
-        left state against its mirror image (rho, -u, p), whose star state (u* = 0) is the
-        gas brought to rest behind the reflected shock.
+        evolve like the gas's, or ``"adami"``, such layers whose pressure and energy are
+        the gas's extrapolated (the generalised wall, ``Walls.extrapolate``).  The exact
+        solution is that of the Riemann problem of the left state against its mirror image
+        (rho, -u, p), whose star state (u* = 0) is the gas brought to rest behind the
+        reflected shock.
     """
 
     left: tuple[float, float, float] = (1.0, 0.0, 1.0)
@@ -380,7 +382,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
     kind = [np.full(nl, FLUID), np.full(nr, FLUID)]
     walls = None
     if cfg.wall != "none":  # wall particles at rest continue the left lattice beyond x = 0
-        layers = math.ceil(width / dxl) if cfg.wall == "dynamic" else 2
+        layers = math.ceil(width / dxl) if cfg.wall in ("dynamic", "adami") else 2
         x[1] = (np.arange(layers) + 0.5) * dxl
         state[1] = np.array([rl, 0.0, pl])
         count[1], mass[1] = layers, mass[0]
@@ -389,7 +391,8 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         walls = Walls(
             surfaces=(Plane(axis=0, position=0.0, side=-1),),
             lj=cfg.wall == "lj",
-            dynamic=cfg.wall == "dynamic",
+            dynamic=cfg.wall in ("dynamic", "adami"),
+            extrapolate=cfg.wall == "adami",
         )
     if cfg.ends == "fixed":
         kl, kr = math.ceil(width / dxl), math.ceil(width / dxr)

@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import integrate, io, plot
 from .. import neighbours as nb
-from .common import check_water_terms, water_box
+from .common import WATER_WALLS, check_water_terms, water_box
 
 __all__ = ["Tank", "build", "run", "pressure_error"]
 
@@ -47,9 +47,12 @@ class Tank:
     settle: float = 0.2  # seconds of damped settling before the measured run (0: none)
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
+    boundary: str = "ghost"  # "ghost" (mirror images) or "adami" (generalised wall particles)
 
     def validate(self) -> None:
         nb.check_search(self.search)
+        if self.boundary not in WATER_WALLS:
+            raise ValueError(f"boundary must be one of {WATER_WALLS}, got {self.boundary!r}")
         if self.settle < 0:
             raise ValueError(f"settle must be >= 0 seconds, got {self.settle}")
         if self.dim not in (2, 3):
@@ -86,6 +89,7 @@ def build(cfg: Tank):
         delta=cfg.delta,
         nu=cfg.nu,
         search=cfg.search,
+        boundary=cfg.boundary,
     )
 
 

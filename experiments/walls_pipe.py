@@ -1,0 +1,160 @@
+"""Wall models judged on the same runs: the pipe shock tube and the pipe at rest with the
+backstop off, the hydrostatic tank and the dam break.
+
+Each wall of ``pipe_shock_tube.BOUNDARIES`` (ghost, dynamic, adami, lj, lj+dynamic) runs the
+pipe shock tube at ``--scale`` (default 0.1: 5 082 fluid particles) to t = 0.2 and the pipe
+of gas at rest (3 000 particles) to t = 0.2, with nothing putting crossers back; the water
+walls (ghost, adami) run the hydrostatic tank and the dam break at their defaults.  A run
+that stops is a result: the time it reached and why.  Writes ``walls_pipe.{csv,md,json}``.
+
+    python experiments/walls_pipe.py [--out results/experiments] [--scale 0.1]
+    python experiments/walls_pipe.py --out experiments/results   # the tracked results
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+from jsph import integrate  # noqa: E402
+from jsph.scenes import dam_break as db  # noqa: E402
+from jsph.scenes import pipe_shock_tube as pst  # noqa: E402
+from jsph.scenes import tank  # noqa: E402
+
+PIPE_WALLS = ("ghost", "dynamic", "adami", "lj+dynamic", "lj")
+WATER_WALLS = ("ghost", "adami")
+
+
+def _stopped(err: integrate.SimulationError) -> dict:
+    """A run that stopped: where (the state it stopped at) and why."""
+    t = err.particles.t if err.particles is not None else err.frames[-1]["t"]
+    return {"t_reached": float(t), "error": str(err).split(":")[0][:120]}
+
+
+def pipe_shock(boundary: str, scale: float) -> dict:
+    cfg = pst.PipeShockTube(boundary=boundary, scale=scale, backstop=False)
+    try:
+        r = pst.run(cfg, with_1d=False)
+    except integrate.SimulationError as err:
+        return _stopped(err)
+    return {
+        "t_reached": cfg.t_end,
+        "steps": r["steps"],
+        "s_per_step": r["s_per_step"],
+        "crossed": r["crossed"],
+        "n_mobile": r["n_mobile"],
+        **{f"core_{k}": r["l1_core"][k] for k in ("rho", "v", "p", "e")},
+        "all_rho": r["l1_all"]["rho"],
+        "all_e": r["l1_all"]["e"],
+        "plateau": r["plateau"]["rel_error"],
+    }
+
+
+def pipe_rest(boundary: str, t_end: float = 0.2) -> dict:
+    cfg = pst.PipeShockTube(
+        boundary=boundary, left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0), n_fluid=3000,
+        length=0.15, window=(-0.1, 0.1), t_end=t_end, backstop=False,
+    )  # fmt: skip
+    scene, p, params, search = pst.build(cfg)
+    try:
+        res = integrate.run(scene, p, params, t_end=t_end, search=search, frame_dt=t_end / 10)
+    except integrate.SimulationError as err:
+        return _stopped(err)
+    vmax = max(float(np.abs(f["v"][f["mobile"]]).max()) for f in res.frames)
+    return {"t_reached": t_end, "vmax": vmax, "crossed": res.crossed, **res.speed(p.n)}
+
+
+def water(boundary: str) -> dict:
+    t = tank.run(tank.Tank(boundary=boundary, t_end=0.5))
+    d = db.run(db.DamBreak(boundary=boundary))
+    return {
+        "tank_p_err": t["pressure_error"],
+        "tank_p_err_mean": t["pressure_error_time_mean"],
+        "tank_crossed": t["crossed"],
+        "tank_s_per_step": t["s_per_step"],
+        "dam_front_mm": d["front_error"]["Martin & Moyce 1952, a = 2.25 in"]["mean_abs"],
+        "dam_front_ko": d["front_error"]["Koshizuka & Oka 1996"]["mean_abs"],
+        "dam_crossed": d["crossed"],
+        "dam_s_per_step": d["s_per_step"],
+    }
+
+
+def _fmt(v, spec: str) -> str:
+    return "–" if v is None else format(v, spec)
+
+
+def table(rows: dict) -> list[str]:
+    lines = [
+        "| wall | pipe shock: reached t | crossed | L1 core ρ, v, p, e | L1 all ρ | plateau "
+        "error | s/step | pipe at rest: max abs(v) | crossed |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for b, r in rows["pipe"].items():
+        s, q = r["shock"], r["rest"]
+        core = ", ".join(_fmt(s.get(f"core_{k}"), ".4f") for k in ("rho", "v", "p", "e"))
+        lines.append(
+            f"| {b} | {s['t_reached']:.3g} | {_fmt(s.get('crossed'), 'd')} | "
+            + (core if "core_rho" in s else f"stopped: {s.get('error', '')}")
+            + f" | {_fmt(s.get('all_rho'), '.4f')} | {_fmt(s.get('plateau'), '.2%')} | "
+            f"{_fmt(s.get('s_per_step'), '.3f')} | "
+            + (f"{q['vmax']:.3g}" if "vmax" in q else f"stopped at t = {q['t_reached']:.3g}")
+            + f" | {_fmt(q.get('crossed'), 'd')} |"
+        )
+    lines += [
+        "",
+        "| wall | tank: pressure error (largest, time mean) | crossed | s/step | dam break: "
+        "front error (Martin & Moyce 2.25 in, Koshizuka & Oka) | crossed | s/step |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for b, r in rows["water"].items():
+        lines.append(
+            f"| {b} | {r['tank_p_err']:.2%}, {r['tank_p_err_mean']:.2%} | {r['tank_crossed']} | "
+            f"{r['tank_s_per_step'] * 1e3:.2f} ms | {r['dam_front_mm']:.3f}, "
+            f"{r['dam_front_ko']:.3f} | {r['dam_crossed']} | {r['dam_s_per_step'] * 1e3:.2f} ms |"
+        )
+    return lines
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("results/experiments"))
+    ap.add_argument("--scale", type=float, default=0.1, help="pipe shock tube size (0.1)")
+    ap.add_argument("--walls", nargs="*", default=PIPE_WALLS, help="pipe walls to run")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rows = {"pipe": {}, "water": {}, "scale": args.scale}
+    for b in args.walls:
+        rows["pipe"][b] = {"shock": pipe_shock(b, args.scale), "rest": pipe_rest(b)}
+        print(b, rows["pipe"][b], flush=True)
+    for b in WATER_WALLS:
+        rows["water"][b] = water(b)
+        print(b, rows["water"][b], flush=True)
+    (args.out / "walls_pipe.json").write_text(json.dumps(rows, indent=1))
+    with open(args.out / "walls_pipe.csv", "w", newline="") as fh:
+        flat = [
+            {"wall": b, **{f"shock_{k}": v for k, v in r["shock"].items()},
+             **{f"rest_{k}": v for k, v in r["rest"].items() if not isinstance(v, dict)}}
+            for b, r in rows["pipe"].items()
+        ]  # fmt: skip
+        keys = sorted({k for row in flat for k in row}, key=lambda k: (k != "wall", k))
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(flat)
+    lines = table(rows)
+    lines += ["", f"Pipe shock tube at scale {args.scale}; total {time.perf_counter() - t0:.0f} s."]
+    (args.out / "walls_pipe.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
