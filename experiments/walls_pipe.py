@@ -103,7 +103,7 @@ def table(rows: dict) -> list[str]:
         core = ", ".join(_fmt(s.get(f"core_{k}"), ".4f") for k in ("rho", "v", "p", "e"))
         lines.append(
             f"| {b} | {s['t_reached']:.3g} | {_fmt(s.get('crossed'), 'd')} | "
-            + (core if "core_rho" in s else f"stopped: {s.get('error', '')}")
+            + (core if "core_rho" in s else "stopped (see the JSON)")
             + f" | {_fmt(s.get('all_rho'), '.4f')} | {_fmt(s.get('plateau'), '.2%')} | "
             f"{_fmt(s.get('s_per_step'), '.3f')} | "
             + (f"{q['vmax']:.3g}" if "vmax" in q else f"stopped at t = {q['t_reached']:.3g}")
@@ -129,17 +129,22 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/experiments"))
     ap.add_argument("--scale", type=float, default=0.1, help="pipe shock tube size (0.1)")
     ap.add_argument("--walls", nargs="*", default=PIPE_WALLS, help="pipe walls to run")
+    ap.add_argument("--tables", action="store_true", help="only remake the tables from the JSON")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    rows = {"pipe": {}, "water": {}, "scale": args.scale}
-    for b in args.walls:
-        rows["pipe"][b] = {"shock": pipe_shock(b, args.scale), "rest": pipe_rest(b)}
-        print(b, rows["pipe"][b], flush=True)
-    for b in WATER_WALLS:
-        rows["water"][b] = water(b)
-        print(b, rows["water"][b], flush=True)
-    (args.out / "walls_pipe.json").write_text(json.dumps(rows, indent=1))
+    if args.tables:
+        rows = json.loads((args.out / "walls_pipe.json").read_text())
+    else:
+        rows = {"pipe": {}, "water": {}, "scale": args.scale}
+        for b in args.walls:
+            rows["pipe"][b] = {"shock": pipe_shock(b, args.scale), "rest": pipe_rest(b)}
+            print(b, rows["pipe"][b], flush=True)
+        for b in WATER_WALLS:
+            rows["water"][b] = water(b)
+            print(b, rows["water"][b], flush=True)
+        rows["total_s"] = time.perf_counter() - t0
+        (args.out / "walls_pipe.json").write_text(json.dumps(rows, indent=1))
     with open(args.out / "walls_pipe.csv", "w", newline="") as fh:
         flat = [
             {"wall": b, **{f"shock_{k}": v for k, v in r["shock"].items()},
@@ -151,7 +156,8 @@ def main() -> None:
         w.writeheader()
         w.writerows(flat)
     lines = table(rows)
-    lines += ["", f"Pipe shock tube at scale {args.scale}; total {time.perf_counter() - t0:.0f} s."]
+    total = f"; total {rows['total_s']:.0f} s" if "total_s" in rows else ""
+    lines += ["", f"Pipe shock tube at scale {rows['scale']}{total}."]
     (args.out / "walls_pipe.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

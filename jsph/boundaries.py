@@ -201,7 +201,13 @@ class Walls:
         return sum(self.capacities) if self.ghost else 0
 
     def sums_include_walls(self) -> bool:
+        """Wall particles are neighbours in the SPH sums (dynamic and generalised walls)."""
         return self.dynamic
+
+    def walls_have_rows(self) -> bool:
+        """Wall particles need sums of their own: dynamic walls, whose density evolves (a
+        generalised wall's state is extrapolated from the fluid's rows)."""
+        return self.dynamic and not self.extrapolate
 
 
 def _reflect(surface, x, v):

@@ -143,9 +143,10 @@ class Forces(NamedTuple):
 
 
 def n_rows(scene: Scene, p: Particles) -> int:
-    """Particles that need a neighbour row: all, or only the fluid when walls sit out the sums."""
+    """Particles that need a neighbour row: all, or only the fluid when the walls need no
+    sums of their own (``Walls.walls_have_rows``)."""
     w = scene.walls
-    if w is not None and not w.sums_include_walls():
+    if w is not None and not w.walls_have_rows():
         return int(np.sum(np.asarray(p.kind) == bd.FLUID))
     return p.n
 
@@ -273,11 +274,11 @@ def extrapolated_walls(scene: Scene, p: Particles, h: Array, idx: Array):
     eos = eos_of(scene, p.phase)
     g = None if scene.gravity is None else _gravity(scene, p.x.dtype)
     pres = eos.pressure(p.rho, p.e)
-    fluid = p.kind == bd.FLUID
+    fluid, target = p.kind == bd.FLUID, p.kind == bd.WALL
     den, (p_w, e_w, v_w), lift = physics.wall_extrapolation(
-        pairs, fluid, (pres, p.e, p.v), p.rho, g
+        pairs, fluid, target, (pres, p.e, p.v), p.rho, g
     )
-    wall = (p.kind == bd.WALL) & (den > 0)
+    wall = target & (den > 0)
     e = jnp.where(wall, e_w, p.e)
     rho = jnp.where(wall, eos.density(p_w + lift, e), p.rho)
     va = jnp.where(wall[:, None], bd.wall_velocity(scene.walls, p.x, v_w), p.v)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -130,40 +131,60 @@ def summation_density(pairs: Pairs, m: Array, h: Array, kernel: Kernel, dim: int
 
 
 def wall_extrapolation(
-    pairs: Pairs, source: Array, values: tuple[Array, ...], rho: Array, g: Array | None = None
+    pairs: Pairs,
+    source: Array,
+    target: Array,
+    values: tuple[Array, ...],
+    rho: Array,
+    g: Array | None = None,
 ) -> tuple[Array, tuple[Array, ...], Array]:
-    """The fluid's fields extrapolated to each row, Shepard-weighted (Adami, Hu & Adams 2012,
-    eqs. 22 and 27): for each field f,
+    """The fields of the rows marked ``source`` extrapolated onto the columns marked
+    ``target``, Shepard-weighted
+    (Adami, Hu & Adams 2012, eqs. 22 and 27): for each target column w and field f,
 
-        f_w = sum_b f_b W_wb / sum_b W_wb,
-        p_w = (sum_b p_b W_wb + g . sum_b rho_b x_wb W_wb) / sum_b W_wb,
+        f_w = sum_a f_a W_wa / sum_a W_wa,
+        p_w = (sum_a p_a W_wa + g . sum_a rho_a x_wa W_wa) / sum_a W_wa,
 
-    the sums over the columns b marked ``source`` (the fluid), x_wb = x_w - x_b.  The second
-    term is the hydrostatic lift of the wall's pressure under gravity g (the wall at rest).
+    the sums over the source rows a (the fluid) that list w, x_wa = x_w - x_a.  The second term is
+    the hydrostatic lift of the wall's pressure under gravity g (the wall at rest).  The
+    pairs are the rows' own (W_wa = W_aw: the pair-mean h), scattered onto their columns, so
+    the wall particles need no rows.
 
     Args:
         pairs: the rows' geometry (``geometry``).
-        source: [M] bool, the columns extrapolated from.
-        values: column fields to extrapolate, [M] or [M, d] each.
-        rho: [M] the columns' densities (the hydrostatic term).
+        source: [M] bool, the points extrapolated from (their rows' part is used).
+        target: [M] bool, the columns extrapolated onto.
+        values: fields to extrapolate, [M] or [M, d] each (their rows' part is used).
+        rho: [M] densities (the hydrostatic term).
         g: [d] gravity, or None.
 
     Returns:
-        (sum_b W_wb [R], the extrapolated fields ([R] or [R, d]), the hydrostatic term [R] to add to
-        an extrapolated pressure; 0 where no source is in reach).
+        (sum_a W_wa [M], the extrapolated fields ([M] or [M, d]), the hydrostatic term [M] to
+        add to an extrapolated pressure; 0 where no row is in reach).
     """
-    w = jnp.where(gather(source, pairs.j), pairs.w, 0.0)
-    den = _sum(w, pairs.mask)
+    m = target.shape[0]
+    use = pairs.mask & gather(target, pairs.j) & rows(source, pairs)[:, None]
+    w = jnp.where(use, pairs.w, 0.0)  # [R, K]
+    jj = jnp.where(pairs.j < m, pairs.j, m).reshape(-1)
+
+    def onto(q):  # pair terms [R, K, ...] summed onto their columns [M, ...]
+        flat = q.reshape((jj.shape[0],) + q.shape[2:])
+        return jax.ops.segment_sum(flat, jj, num_segments=m + 1)[:m]
+
+    den = onto(w)
     safe = jnp.where(den > 0, den, 1.0)
 
-    def mean(f):  # a scalar field [M] or a vector field [M, d]
-        wf = w if f.ndim == 1 else w[..., None]
-        return _sum(gather(f, pairs.j) * wf, pairs.mask) / (safe if f.ndim == 1 else safe[:, None])
+    def mean(f):
+        fr = rows(f, pairs)
+        if f.ndim == 1:
+            return onto(w * fr[:, None]) / safe
+        return onto(w[..., None] * fr[:, None, :]) / safe[:, None]
 
     out = tuple(mean(f) for f in values)
     lift = jnp.zeros_like(den)
-    if g is not None:
-        lift = _sum(gather(rho, pairs.j) * w * jnp.sum(pairs.dx * g, axis=-1), pairs.mask) / safe
+    if g is not None:  # x_wa = -dx of the row a's pair with w
+        hydro = rows(rho, pairs)[:, None] * w * jnp.sum(-pairs.dx * g, axis=-1)
+        lift = onto(hydro) / safe
     return den, out, lift
 
 

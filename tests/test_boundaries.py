@@ -157,28 +157,36 @@ def test_reflected_shock_on_a_generalised_wall_holds_and_matches_the_exact_state
 
 
 def test_wall_extrapolation_is_shepard_with_the_hydrostatic_lift():
-    """Adami et al.'s eq. (27) on a column of fluid above two wall points: a uniform field
-    comes back unchanged, a linear one as the kernel-weighted mean of its sources, and the
-    pressure gains rho g . (x_w - x_b) per source."""
+    """Adami et al.'s eq. (27) on a column of fluid above two wall points, from the fluid's
+    rows onto the wall columns: a uniform field comes back unchanged, a linear one as the
+    kernel-weighted mean of its sources, and the pressure gains rho g . (x_w - x_a)."""
     from jsph import kernels, physics
 
-    x = jnp.array([[0.0, -0.1], [0.0, -0.05], [0.0, 0.05], [0.0, 0.1], [0.0, 0.15]])
-    source = jnp.array([False, False, True, True, True])  # the first two are wall points
+    # the fluid first (three points), then the wall points; every point has a row, as in the
+    # 1D search, and only the fluid's rows are sources
+    x = jnp.array([[0.0, 0.05], [0.0, 0.1], [0.0, 0.15], [0.0, -0.1], [0.0, -0.05]])
+    target = jnp.array([False, False, False, True, True])
     idx = jnp.array([[1, 2, 3, 4], [0, 2, 3, 4], [0, 1, 3, 4], [0, 1, 2, 4], [0, 1, 2, 3]])
-    h = jnp.full(5, 0.12)  # support 0.24: each wall point reaches two or three sources
+    h = jnp.full(5, 0.12)  # support 0.24: each wall point is in reach of two or three rows
     pairs = physics.geometry(x, h, idx, kernels.CubicSpline(), 2)
     ones, lin, rho = jnp.ones(5), x[:, 1], jnp.full(5, 2.0)
     g = jnp.array([0.0, -9.81])
-    den, (u, y), lift = physics.wall_extrapolation(pairs, source, (ones, lin), rho, g)
-    w = np.where(np.asarray(source)[np.asarray(idx)], np.asarray(pairs.w), 0.0)
-    np.testing.assert_allclose(u[:2], 1.0, rtol=1e-14)
+    fluid = ~target
+    den, (u, y, v), lift = physics.wall_extrapolation(pairs, fluid, target, (ones, lin, x), rho, g)
+    w = np.zeros((5, 3))  # W between wall column b and fluid row a, from the rows' pairs
+    for a in range(3):
+        for k, b in enumerate(np.asarray(idx[a])):
+            w[b, a] = float(pairs.w[a, k]) if b >= 3 else 0.0
     np.testing.assert_allclose(den, w.sum(1), rtol=1e-14)
-    mean_y = (w * np.asarray(lin)[np.asarray(idx)]).sum(1) / w.sum(1)
-    np.testing.assert_allclose(y[:2], mean_y[:2], rtol=1e-14)
-    # lift = rho g . (x_w - <x_b>): g points down, the sources lie above: the wall's p is higher
-    np.testing.assert_allclose(lift[:2], 2.0 * 9.81 * (mean_y[:2] - np.asarray(x[:2, 1])),
+    assert float(den[3]) > 0 and float(den[4]) > 0 and np.all(np.asarray(den[:3]) == 0)
+    np.testing.assert_allclose(u[3:], 1.0, rtol=1e-14)
+    mean_y = (w[3:] * np.asarray(lin[:3])).sum(1) / w[3:].sum(1)
+    np.testing.assert_allclose(y[3:], mean_y, rtol=1e-14)
+    np.testing.assert_allclose(v[3:, 1], mean_y, rtol=1e-14)  # a vector field alike
+    # lift = rho g . (x_w - <x_a>): g points down, the sources lie above: the wall's p rises
+    np.testing.assert_allclose(lift[3:], 2.0 * 9.81 * (mean_y - np.asarray(x[3:, 1])),
                                rtol=1e-12)  # fmt: skip
-    assert float(lift[0]) > float(lift[1]) > 0
+    assert float(lift[3]) > float(lift[4]) > 0
 
 
 def test_generalised_wall_options_are_checked():

@@ -28,19 +28,22 @@ def test_scene_gravity_needs_one_component_per_axis():
         dataclasses.replace(scene, gravity=(0.0, -9.81, 0.0))
 
 
-def test_small_tank_stays_hydrostatic():
+@pytest.mark.parametrize("boundary", ["ghost", "adami"])
+def test_small_tank_stays_hydrostatic(boundary):
     """16 x 16 particles for about 9 sound-crossing times: interior pressure within 2.5 % of
     rho0 g H of rho0 g (H - y), nothing leaks, the kinetic energy stays a tiny fraction of
-    the potential energy.  Measured: 1.7-1.9 % at 16 x 16 (12 x 12: 2.9-3.5 %; 20 x 20 to
-    t = 0.5 s: 1.1-1.7 %), kinetic energy <= 2.6e-3 J against 4905 J potential."""
-    cfg = tank.Tank(n=16, t_end=0.2, frames=5, settle=0.0)
+    the potential energy.  Measured: ghost walls 0.4-1.5 % at 16 x 16 (12 x 12: 2.9-3.5 %;
+    20 x 20 to t = 0.5 s: 1.1-1.7 %), kinetic energy <= 4.3e-7 of the potential; the
+    generalised wall (adami) 0.6-1.2 %, 3.6e-7."""
+    cfg = tank.Tank(n=16, t_end=0.2, frames=5, settle=0.0, boundary=boundary)
     res = tank.run(cfg)
-    assert res["leaked"] == 0
+    assert res["leaked"] == 0 and res["crossed"] == 0
     potential = cfg.rho0 * cfg.g * cfg.height**2 * cfg.width / 2
     for row in res["rows"][1:]:
         assert row["p_err"] < 0.025, row
         assert row["kinetic"] < 1e-5 * potential, row
-    y = res["final"]["x"][:, 1]
+    fluid = res["final"]["kind"] == 0
+    y = res["final"]["x"][fluid, 1]
     assert y.max() < 1.02 * cfg.height and y.min() > 0
 
 
@@ -188,18 +191,20 @@ def test_scene_refuses_unsupported_water_terms():
         tank.Tank(n=8, delta=-0.1).validate()
 
 
+@pytest.mark.parametrize("boundary", ["ghost", "adami"])
 @pytest.mark.slow
-def test_reduced_dam_break_front_against_martin_moyce():
+def test_reduced_dam_break_front_against_martin_moyce(boundary):
     """10 particles across the column to T = 1.8: at T = 1.602 the front leads Martin &
-    Moyce's 1.884 by 0 to 0.35 (measured +0.17 here, +0.26 at 20 across, and the lead grows
-    with resolution: SPH with a free-slip floor runs ahead of the experiment, which had a
-    gate to lift and a rough floor).  The transcriptions of the experiment differ by ~0.1."""
+    Moyce's 1.884 by 0 to 0.35 (measured with ghost walls +0.17 here, +0.26 at 20 across, and
+    the lead grows with resolution: SPH with a free-slip floor runs ahead of the experiment,
+    which had a gate to lift and a rough floor; with the generalised wall +0.034).  The
+    transcriptions of the experiment differ by ~0.1."""
     import numpy as np
 
     from jsph.scenes import dam_break as db
 
-    res = db.run(db.DamBreak(n=10, t_end_T=1.8, frames=19))
-    assert res["leaked"] == 0
+    res = db.run(db.DamBreak(n=10, t_end_T=1.8, frames=19, boundary=boundary))
+    assert res["leaked"] == 0 and res["crossed"] == 0
     z = float(np.interp(1.602, res["T"], res["Z"]))
     assert 1.884 <= z <= 1.884 + 0.35, z
     err = res["front_error"]["Martin & Moyce 1952, a = 1.125 in"]
