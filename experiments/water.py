@@ -91,7 +91,7 @@ def main() -> None:
         runs = []
         for n in DAMS[:1] if args.quick else DAMS:
             t0 = time.perf_counter()
-            r = db.run(dataclasses.replace(db.DamBreak(n=n), **opts))
+            r = db.run(dataclasses.replace(db.DamBreak(n=n, boundary="ghost"), **opts))
             runs.append(r)
             mm = r["front_error"]["Martin & Moyce 1952, a = 1.125 in"]
             ko = r["front_error"]["Koshizuka & Oka 1996"]

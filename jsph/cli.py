@@ -756,7 +756,7 @@ def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
     if cfg is None:
         cfg = tank.Tank(
             n=args.n, t_end=args.t_end, alpha=args.alpha, dim=args.dim, settle=args.settle,
-            dtype=dtype, boundary=args.boundary, **_search(args),
+            dtype=dtype, **_boundary(args), **_search(args),
         )  # fmt: skip
     cfg.validate()
     res = _with_progress(args, "hydrostatic", lambda bar: tank.run(cfg, out=args.out, progress=bar))
@@ -791,7 +791,7 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
             tank_length=args.tank_length,
             alpha=args.alpha,
             dtype=_precision(args),
-            boundary=args.boundary,
+            **_boundary(args),
             **_search(args),
         )
     else:
@@ -961,10 +961,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_water_wall_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--boundary", choices=("ghost", "adami"), default="ghost",
-                   help="the tank's walls: ghost (mirror images, the default) or adami (wall "
-                   "particles with the water's pressure extrapolated)")  # fmt: skip
+def _add_water_wall_option(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument("--boundary", choices=("ghost", "adami"),
+                   help=f"the tank's walls: ghost (mirror images) or adami (generalised wall "
+                   f"particles, the water's pressure extrapolated); default {default}")  # fmt: skip
+
+
+def _boundary(args: argparse.Namespace) -> dict:
+    """{"boundary": ...} from --boundary, {} when it is not given (the configuration's
+    default)."""
+    return {} if args.boundary is None else {"boundary": args.boundary}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -1022,7 +1028,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dim", type=int, default=2, help="2 or 3 (3: a cubic tank)")
     p.add_argument("--settle", type=float, default=0.2,
                    help="seconds of damped settling before the measured run (0.2)")  # fmt: skip
-    _add_water_wall_option(p)
+    _add_water_wall_option(p, "ghost")
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_hydrostatic)
@@ -1031,7 +1037,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end-T", type=float, default=3.0, help="end in T = t sqrt(2g/a) (3)")
     p.add_argument("--tank-length", type=float, default=5.0, help="tank length / a (5)")
     p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
-    _add_water_wall_option(p)
+    _add_water_wall_option(p, "adami")
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_dam_break)

@@ -139,7 +139,8 @@ class Forces(NamedTuple):
     m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
     p_cols: Array  # pressures of the neighbour columns (images: hydrostatic, see below)
     rho_cols: Array  # densities of the neighbour columns
-    wall: tuple | None = None  # generalised walls: the (rho, e, m) the forces were taken at
+    wall: tuple | None = None  # generalised walls: the (rho, e, m) the forces were taken at,
+    # and the velocities the viscous terms saw (the walls' mirrored)
 
 
 def n_rows(scene: Scene, p: Particles) -> int:
@@ -261,7 +262,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if walls is not None and walls.extrapolate:  # no ghost images: the columns are the points
         p, va = extrapolated_walls(scene, p, h, nbrs.idx)
         f = _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, p.m, include)
-        return f._replace(wall=(p.rho, p.e, p.m)), nbrs
+        return f._replace(wall=(p.rho, p.e, p.m, va)), nbrs
     return _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, m_cols, include), nbrs
 
 
@@ -747,25 +748,34 @@ def _blocked_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, 
 
 
 def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> tuple[Array, Array]:
-    """de/dt (eq. 8, plus conductivity if on) and drho/dt (eq. 7) with velocities ``v``."""
+    """de/dt (eq. 8, plus conductivity if on) and drho/dt (eq. 7) with velocities ``v``.
+
+    Generalised walls enter eq. (8) with the velocity their viscous terms show the fluid
+    (``Forces.wall``), as a ghost image would, so that a wall at rest does no work on the gas
+    (at v_w = 0 half of each wall pair's work would go to the wall, whose state is
+    overwritten; measured on the 1D wall problem: energy drift 7.9e-4).
+    """
     n = p.n
     evolves = _evolves(scene, p)
     de = jnp.zeros_like(f.rho)
     if scene.energy:
+        ve = v
+        if f.wall is not None:
+            ve = jnp.where((p.kind == bd.WALL)[:, None], f.wall[3], v)
         if isinstance(f.g_e, BlockedTerms):  # de_a = 1/2 sum_b g_ab . v_ab
-            de = 0.5 * _blocked_sum(f, f.g_e.g_e, v)
+            de = 0.5 * _blocked_sum(f, f.g_e.g_e, ve)
         elif isinstance(f.g_e, NativeTerms):
-            de = _native_heating(f, v, scene.dim)
+            de = _native_heating(f, ve, scene.dim)
         elif isinstance(f.g_e, tuple):  # pairs evaluated once
-            de = _pair_once_heating(f, v, f.pairs.j.shape[0])
+            de = _pair_once_heating(f, ve, f.pairs.j.shape[0])
         elif f.gradh is not None:  # its energy equation is the own-pressure form
             q = f.p_cols / (f.cols(f.omega) * f.rho_cols**2)
-            de = physics.grad_h_energy_rate(f.pairs, f.gradh, f.m_cols, q, f.pi, f.cols_v(v))
+            de = physics.grad_h_energy_rate(f.pairs, f.gradh, f.m_cols, q, f.pi, f.cols_v(ve))
         else:
             t_e = f.t_ab
             if scene.energy_form == "own":
                 t_e = physics.own_pressure_term(f.pairs, f.t_ab, f.p_cols, f.rho_cols)
-            de = physics.energy_rate(f.pairs, f.m_cols, t_e, f.cols_v(v))
+            de = physics.energy_rate(f.pairs, f.m_cols, t_e, f.cols_v(ve))
         if scene.conductivity and isinstance(f.g_e, BlockedTerms):
             de = de + f.g_e.de_cond
         elif scene.conductivity:
@@ -815,7 +825,7 @@ def _with_walls(p: Particles, f: Forces) -> Particles:
     if f.wall is None:
         return p
     wall = p.kind == bd.WALL
-    rho, e, m = (jnp.where(wall, a, b) for a, b in zip(f.wall, (p.rho, p.e, p.m), strict=True))
+    rho, e, m = (jnp.where(wall, a, b) for a, b in zip(f.wall[:3], (p.rho, p.e, p.m), strict=True))
     return p._replace(rho=rho, e=e, m=m)
 
 
@@ -940,7 +950,7 @@ def density_at(scene: Scene, search, p: Particles, nbrs, params: Params) -> Part
     if scene.density != "summation":
         return p
     f, _ = forces(scene, search, p, nbrs, params)
-    return p._replace(rho=f.rho, h=f.h)
+    return _with_walls(p._replace(rho=f.rho, h=f.h), f)
 
 
 def scan_steps(step, carry: Carry, params: Params, n_steps: int) -> Carry:
@@ -1139,6 +1149,7 @@ def state_of(carry: Carry) -> dict:
     """The raw leap-frog state of a carry as host arrays (what a restart needs; see io)."""
     p = carry.particles
     out = {k: np.asarray(getattr(p, k)) for k in ("rho", "h", "dv", "de", "drho")}
+    out["m"] = np.asarray(p.m)  # a generalised wall's mass follows its density
     out["crossed"] = np.asarray(carry.crossed)
     out["through"] = np.asarray(carry.through)
     if p.av is not None:
@@ -1305,6 +1316,8 @@ def run(
         if scene.density != "summation":
             return p
         q = start_fn(p, nbrs, params, t_end).particles
+        if scene.walls is not None and scene.walls.extrapolate:  # the walls' state with it
+            return p._replace(rho=q.rho, h=q.h, e=q.e, m=q.m)
         return p._replace(rho=q.rho, h=q.h)
 
     frames: list[dict] = []

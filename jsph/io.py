@@ -179,8 +179,8 @@ def read_state(path, frame: int = -1) -> dict:
         if not 0 <= i < n_frames:
             raise ValueError(f"{path} has frames 0..{n_frames - 1}, got frame={frame}")
         out = {k: f[k][i] for k in ("t", "x", "v", "e")}
-        out.update({k: f[f"state/{k}"][i] for k in f["state"]})
         out.update({k: f[k][()] for k in ("m", "mobile", "kind")})
+        out.update({k: f[f"state/{k}"][i] for k in f["state"]})  # a saved m (walls) wins
         out["frame"] = i
         out["path"] = str(path)
         out["config"] = json.loads(f.attrs["config"]) if "config" in f.attrs else None

@@ -141,17 +141,17 @@ def test_reflected_shock_on_a_generalised_wall_holds_and_matches_the_exact_state
     wall particles carrying the gas's state beside them."""
     res = st.run(st.problem("wall", wall="adami"))
     assert res["crossed"] == 0 and res["leaked"] == 0
-    # measured: L1 rho 0.00466, v 2.4e-5, p 0.00274; the mirror image (the symmetric tube)
-    # 0.00471, 1.4e-5, 0.00188; the dynamic wall 0.089, 0.077, 0.21
-    assert res["l1"]["rho"] < 0.007 and res["l1"]["v"] < 1e-4 and res["l1"]["p"] < 0.004
+    # measured: L1 rho 0.00333, v 3.0e-5, p 0.00368, energy drift 1.1e-4; the mirror image
+    # (the symmetric tube) 0.00471, 1.4e-5, 0.00188; the dynamic wall 0.089, 0.077, 0.21
+    assert res["l1"]["rho"] < 0.005 and res["l1"]["v"] < 1e-4 and res["l1"]["p"] < 0.006
+    assert abs(res["energy_drift"]) < 5e-4  # the wall does no work (v_w = 0 in eq. 8: 7.9e-4)
     last = res["frames"][-1]
     x = last["x"][:, 0]
     wall = ~last["mobile"] & (x > 0) & (x < 2 * last["h"])  # within the fluid's reach
     star = exact.star_state(*st.problem("wall").riemann())  # the gas at rest behind the shock
     assert wall.sum() >= 2
-    # the pressure is what is extrapolated: measured 3.067, 3.084 against p* = 2.927, as the
-    # last gas particle's (3.084): the wall's lattice keeps the inflow's spacing, twice the
-    # shocked gas's, and the density sum beside it overshoots
+    # the pressure is what is extrapolated: measured 3.137, 3.168 against p* = 2.927, as the
+    # last gas particle's (3.168, its e 7 % high: the wall heating of a reflected shock)
     p_wall = 0.4 * last["rho"][wall] * last["e"][wall]
     np.testing.assert_allclose(p_wall, star.p, rtol=0.1)
 
@@ -197,6 +197,12 @@ def test_generalised_wall_options_are_checked():
                  extrapolate=True)  # fmt: skip
     with pytest.raises(ValueError, match="one of dynamic, adami"):
         box.build(dim=2, n=8, boundary="dynamic+adami")
+    from jsph.scenes import dam_break as db
+
+    with pytest.raises(ValueError, match="whole number of spacings"):
+        db.build(db.DamBreak(n=10, tank_length=5.25))  # the wall lattice would miss the plane
+    with pytest.raises(ValueError, match="boundary must be one of"):
+        db.DamBreak(boundary="lj").validate()
 
 
 def test_a_leak_through_a_dynamic_wall_is_counted():

@@ -114,6 +114,22 @@ def test_restart_from_half_way_matches_the_uninterrupted_run(tmp_path):
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a)), k
 
 
+def test_restart_with_generalised_walls_through_the_file(tmp_path):
+    """A generalised wall's mass follows its density (fixed volume): the file keeps it per
+    frame (/state/m), so a restart from the file continues the same run."""
+    cfg = st.problem("wall", wall="adami")
+    full = st.run(cfg, out=tmp_path)
+    path = tmp_path / "shock_tube.h5"
+    state = io.read_state(path, frame=len(io.read_frames(path)["t"]) // 2)
+    wall = state["kind"] == 1
+    assert not np.allclose(state["m"][wall], io.read_frames(path)["m"][wall])  # it moved
+    part = st.run(cfg, restart=state)
+    assert part["steps"] == full["steps"]
+    for k in ("x", "v", "rho", "e", "m"):
+        a, b = full["final"][k], part["final"][k]
+        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a)), k
+
+
 @pytest.mark.slow
 def test_restart_in_a_wall_scene_matches_the_uninterrupted_run(tmp_path):
     scene, p, params, search = box.build(dim=2, n=8, boundary="ghost")

@@ -118,6 +118,12 @@ def water_box(
     kind = np.full(len(x), FLUID)
     if boundary == "adami":
         cells = tuple(int(round(e / spacing)) for e in extent[:-1])
+        for k, c in enumerate(cells):  # the wall lattice continues the fluid's to the plane
+            if abs(c * spacing - extent[k]) > 1e-9 * extent[k]:
+                raise ValueError(
+                    f"generalised walls need the tank's side {extent[k]:g} to be a whole "
+                    f"number of spacings ({spacing:g}); it is {extent[k] / spacing:g}"
+                )
         cells += (int(np.ceil(extent[-1] / spacing)),)
         wall = wall_lattice(cells, spacing, int(np.ceil(kern.support * h / spacing)), True)
         x = np.concatenate([x, wall])

@@ -1,9 +1,10 @@
-"""The 2D dam break against Martin & Moyce (1952) and Koshizuka & Oka (1996) (issue #8).
+"""The 2D dam break against Martin & Moyce (1952) and Koshizuka & Oka (1996).
 
 A water column a wide and ``height_ratio`` a high stands at the left end of a tank
-``tank_length`` a long and is released at t = 0.  Same water and walls as the tank
-(``common.water_box``: Cole's EOS with c0 = ``c_factor`` sqrt(2 g H), continuity density,
-ghost walls, free-slip, on the left, right and bottom).  The surge front is the largest x of
+``tank_length`` a long and is released at t = 0.  Same water as the tank
+(``common.water_box``: Cole's EOS with c0 = ``c_factor`` sqrt(2 g H), continuity density),
+free-slip walls on the left, right and bottom: by default generalised wall particles
+(``boundary="adami"``), or ghost images.  The surge front is the largest x of
 the fluid; it is compared in the experiments' dimensionless form, Z = x/a against
 T = t sqrt(2 g / a), with the published fronts shipped in ``jsph/data``.
 """
@@ -60,7 +61,10 @@ class DamBreak:
     nu: float | None = None  # laminar kinematic viscosity in m^2/s (None: off)
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
-    boundary: str = "ghost"  # "ghost" (mirror images) or "adami" (generalised wall particles)
+    # "adami" (generalised wall particles, the default: at 20 across its front error against
+    # Martin & Moyce is 0.198 where ghost walls' is 0.263, at the same cost, nothing through)
+    # or "ghost" (mirror images)
+    boundary: str = "adami"
 
     def validate(self) -> None:
         nb.check_search(self.search)

@@ -1,7 +1,7 @@
 """Water at rest in a tank, 2D or 3D, against p = rho0 g (H - y).
 
 Water (Cole's EOS, eq. 13, c0 = ``c_factor`` sqrt(2 g H)) fills [0, W]^(d-1) x [0, H] on a
-square lattice; ghost walls on the sides and the bottom, the top is free
+square lattice; walls on the sides and the bottom (ghost, or ``boundary="adami"``), the top is free
 (``common.water_box``, which the dam break shares).  y stands for the vertical axis, the last one.
 
 The lattice with the hydrostatic density is not the discrete equilibrium: left alone, the
