@@ -140,6 +140,7 @@ COMMANDS = {
     "experiments/results/two_phase.csv": _script("two_phase.py"),
     "experiments/results/two_phase.md": _script("two_phase.py"),
     "experiments/results/walls_1d.md": _script("walls_1d.py"),
+    "experiments/results/walls_pipe.md": _script("walls_pipe.py"),
     "experiments/results/wall_strength.json": _script("wall_strength.py"),
     "experiments/results/wall_strength.md": _script("wall_strength.py"),
     "experiments/results/water.csv": _script("water.py"),
