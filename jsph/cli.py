@@ -805,9 +805,11 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
     )
     for r in res["runs"]:
         print(
-            f"dam break, {r['n']} particles across a ({r['n_particles']}): {r['steps']} steps to "
+            f"dam break, {r['n']} particles across a ({r['n_fluid']} water, "
+            f"{r['n_particles'] - r['n_fluid']} wall particles): {r['steps']} steps to "
             f"T = {cfg.t_end_T:g}; {r['s_per_step'] * 1e3:.2f} ms/step "
-            f"({r['particle_steps_per_s']:.3g} particle-steps/s); leaked {r['leaked']}"
+            f"({r['particle_steps_per_s']:.3g} particle-steps/s); leaked {r['leaked']}, "
+            f"crossed {r['crossed']}"
         )
     print("mean (max) |Z_SPH - Z_experiment| at the experiments' times:")
     print(res["table"])
@@ -817,7 +819,9 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
         last = res["runs"][-1]
         summary = {
             "n_particles": last["n_particles"],
+            "n_fluid": last["n_fluid"],
             "leaked": sum(r["leaked"] for r in res["runs"]),
+            "crossed": sum(r["crossed"] for r in res["runs"]),
             "s_per_step": last["s_per_step"],
             "front_error": last["front_error"],
             "search": last["search"],

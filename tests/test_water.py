@@ -220,7 +220,9 @@ def test_dam_break_cli_json(tmp_path):
     out = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("n_particles", "leaked", "s_per_step", "front_error", "runs"):
         assert key in out
-    assert out["leaked"] == 0 and out["n_particles"] == 128 and len(out["runs"]) == 2
+    assert out["leaked"] == 0 and out["crossed"] == 0 and len(out["runs"]) == 2
+    # 8 x 16 water; the default generalised walls add 3 layers around a tank 40 x 20 cells
+    assert out["n_fluid"] == 128 and out["n_particles"] == 128 + 46 * 23 - 40 * 20
     assert (tmp_path / "dam_break.png").is_file() and (tmp_path / "dam_break_n8.h5").is_file()
     assert (tmp_path / "dam_break_n8.xdmf").is_file()
     bad = run_cli("dam-break", "--n=2", "--quiet")

@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import integrate, io, plot
 from .. import neighbours as nb
+from ..boundaries import FLUID
 from .common import WATER_WALLS, check_water_terms, water_box
 
 __all__ = ["DamBreak", "REFERENCES", "read_reference", "build", "front", "front_error", "run"]
@@ -152,6 +153,7 @@ def run(cfg: DamBreak = DamBreak(), *, out=None, progress=None) -> dict:
     summary = {
         "n": cfg.n,
         "n_particles": p.n,
+        "n_fluid": int(np.sum(np.asarray(p.kind) == FLUID)),  # without wall particles
         **res.speed(p.n),
         "a": cfg.a,
         "T": T.tolist(),
@@ -178,7 +180,7 @@ def error_table(runs: list[dict]) -> str:
                 "-" if e["mean_abs"] is None else f"{e['mean_abs']:.3f} ({e['max_abs']:.3f})"
             )
         lines.append(
-            f"| {r['n']} | {r['n_particles']} | " + " | ".join(cells)
+            f"| {r['n']} | {r['n_fluid']} | " + " | ".join(cells)
             + f" | {r['s_per_step'] * 1e3:.2f} ms | {r['leaked']} |"
         )  # fmt: skip
     return "\n".join(lines)

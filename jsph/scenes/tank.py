@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import integrate, io, plot
 from .. import neighbours as nb
+from ..boundaries import FLUID
 from .common import WATER_WALLS, check_water_terms, water_box
 
 __all__ = ["Tank", "build", "run", "pressure_error"]
@@ -131,6 +132,7 @@ def run(cfg: Tank = Tank(), *, out=None, progress=None) -> dict:
         rows.append({"t": fr["t"], "p_err": pressure_error(cfg, fr), "kinetic": ke})
     summary = {
         "n_particles": p.n,
+        "n_fluid": int(np.sum(np.asarray(p.kind) == FLUID)),  # without wall particles
         **res.speed(p.n),
         "rows": rows,
         "pressure_error": max(r["p_err"] for r in rows[1:]),
