@@ -205,6 +205,7 @@ def test_generalised_wall_options_are_checked():
         db.DamBreak(boundary="lj").validate()
 
 
+@pytest.mark.slow
 def test_a_leak_through_a_dynamic_wall_is_counted():
     """The dynamic wall lets the reflected shock's gas through: the frames show particles
     beyond x = 0, and ``crossed`` counts at least as many (measured: 9)."""

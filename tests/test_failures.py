@@ -114,6 +114,7 @@ def test_restart_from_half_way_matches_the_uninterrupted_run(tmp_path):
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a)), k
 
 
+@pytest.mark.slow
 def test_restart_with_generalised_walls_through_the_file(tmp_path):
     """A generalised wall's mass follows its density (fixed volume): the file keeps it per
     frame (/state/m), so a restart from the file continues the same run."""

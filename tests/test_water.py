@@ -28,7 +28,7 @@ def test_scene_gravity_needs_one_component_per_axis():
         dataclasses.replace(scene, gravity=(0.0, -9.81, 0.0))
 
 
-@pytest.mark.parametrize("boundary", ["ghost", "adami"])
+@pytest.mark.parametrize("boundary", ["ghost", pytest.param("adami", marks=pytest.mark.slow)])
 def test_small_tank_stays_hydrostatic(boundary):
     """16 x 16 particles for about 9 sound-crossing times: interior pressure within 2.5 % of
     rho0 g H of rho0 g (H - y), nothing leaks, the kinetic energy stays a tiny fraction of
