@@ -29,9 +29,9 @@ from jsph import integrate  # noqa: E402
 from jsph.scenes import dam_break as db  # noqa: E402
 from jsph.scenes import pipe_shock_tube as pst  # noqa: E402
 from jsph.scenes import tank  # noqa: E402
+from jsph.scenes.common import WATER_WALLS  # noqa: E402
 
 PIPE_WALLS = ("ghost", "dynamic", "adami", "lj+dynamic", "lj")
-WATER_WALLS = ("ghost", "adami")
 
 
 def _stopped(err: integrate.SimulationError) -> dict:
