@@ -77,6 +77,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
 
 
 BACKENDS = {"auto": None, "xla": False, "native": True}  # --backend -> the configs' native
+WATER_NATIVE_GAPS = "the laminar viscosity"  # what the water scenes may need beyond it
 
 
 def _add_search_option(p: argparse.ArgumentParser) -> None:
@@ -179,7 +180,7 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
         help="eq. (8) as written, or with the particle's own pressure only",
     )
     p.add_argument("--layout", choices=("book", "centred"), help="initial particle layout")
-    _add_backend_option(p, "not with the switch, continuity density or conductivity")
+    _add_backend_option(p, "not with the switch or conductivity")
     p.add_argument("--window", type=_floats(2), metavar="A,B", help="L1 window (-0.4,0.4)")
     p.add_argument("--wall", nargs="?", const="lj", choices=("none", "lj", "dynamic", "adami"),
                    help="a reflecting wall at x = 0 in place of the right side (with --problem "
@@ -756,7 +757,7 @@ def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
     if cfg is None:
         cfg = tank.Tank(
             n=args.n, t_end=args.t_end, alpha=args.alpha, dim=args.dim, settle=args.settle,
-            dtype=dtype, **_boundary(args), **_search(args),
+            dtype=dtype, **_boundary(args), **_search(args), **_backend(args),
         )  # fmt: skip
     cfg.validate()
     res = _with_progress(args, "hydrostatic", lambda bar: tank.run(cfg, out=args.out, progress=bar))
@@ -764,8 +765,8 @@ def cmd_hydrostatic(args: argparse.Namespace, cfg=None) -> int:
         f"hydrostatic tank, {cfg.dim}D: {res['n_particles']} particles, settled {cfg.settle:g} s, "
         f"then {res['steps']} steps to t = {cfg.t_end:g} s ({res['sound_crossings']:.0f} sound "
         "crossings); "
-        f"{res['s_per_step'] * 1e3:.2f} ms/step ({res['particle_steps_per_s']:.3g} "
-        f"particle-steps/s); leaked {res['leaked']}"
+        f"{res['s_per_step'] * 1e3:.2f} ms/step ({res['backend']} backend, "
+        f"{res['particle_steps_per_s']:.3g} particle-steps/s); leaked {res['leaked']}"
     )
     print("| t (s) | mean abs(p - rho0 g (H - y)) / (rho0 g H), interior | kinetic energy (J) |")
     print("|---|---|---|")
@@ -793,6 +794,7 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
             dtype=_precision(args),
             **_boundary(args),
             **_search(args),
+            **_backend(args),
         )
     else:
         _precision(cfg)
@@ -807,8 +809,8 @@ def cmd_dam_break(args: argparse.Namespace, cfg=None) -> int:
         print(
             f"dam break, {r['n']} particles across a ({r['n_fluid']} water, "
             f"{r['n_particles'] - r['n_fluid']} wall particles): {r['steps']} steps to "
-            f"T = {cfg.t_end_T:g}; {r['s_per_step'] * 1e3:.2f} ms/step "
-            f"({r['particle_steps_per_s']:.3g} particle-steps/s); leaked {r['leaked']}, "
+            f"T = {cfg.t_end_T:g}; {r['s_per_step'] * 1e3:.2f} ms/step ({r['backend']} backend, "
+            f"{r['particle_steps_per_s']:.3g} particle-steps/s); leaked {r['leaked']}, "
             f"crossed {r['crossed']}"
         )
     print("mean (max) |Z_SPH - Z_experiment| at the experiments' times:")
@@ -1003,7 +1005,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
     _add_restart_option(p)
-    _add_backend_option(p, "compiled search always; compiled sums with ghost walls only")
+    _add_backend_option(p, "the Gaussian kernel")
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_pipe_shock_tube)
@@ -1033,6 +1035,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=float, default=0.2,
                    help="seconds of damped settling before the measured run (0.2)")  # fmt: skip
     _add_water_wall_option(p, "ghost")
+    _add_backend_option(p, WATER_NATIVE_GAPS)
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_hydrostatic)
@@ -1042,6 +1045,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tank-length", type=float, default=5.0, help="tank length / a (5)")
     p.add_argument("--alpha", type=float, default=0.1, help="artificial viscosity alpha")
     _add_water_wall_option(p, "adami")
+    _add_backend_option(p, WATER_NATIVE_GAPS)
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_dam_break)

@@ -585,6 +585,7 @@ class NativeTerms(NamedTuple):
 
     s_e: Array  # [R, K] m_b t_ab (dW/dr)_ab / r_ab: de_a = 1/2 sum_b s_ab v_ab . x_ab (eq. 8)
     x: Array  # [M, d] the columns' positions the forces were evaluated at
+    include: Array | None  # [M] the columns in the sums (None: all), for eq. (7)
 
 
 def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols, cols_v,
@@ -597,19 +598,22 @@ def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, c
     if scene.h_mode == "gradh":  # h and rho solved together (the list: pairs="max", no mirror)
         return _native_gradh_forces(scene, p, params, h, idx, xa, va, cols, cols_v, m_cols,
                                     include)  # fmt: skip
-    rho_rows = native.density(xa, hc, m_cols, idx, kernel=kern, dim=dim, include=include,
-                              once=mirror is not None)  # fmt: skip
-    rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)  # eq. (6)
+    rho = p.rho  # continuity density: the state's (eq. 7, integrated by the step)
+    if scene.density == "summation":
+        rho_rows = native.density(xa, hc, m_cols, idx, kernel=kern, dim=dim, include=include,
+                                  once=mirror is not None)  # fmt: skip
+        rho = jnp.where(_evolves(scene, p), _pad(rho_rows, n), p.rho)  # eq. (6)
     pres, c, pc, rc = _pressures(scene, p, rho, cols, xa)
     acc, mu_max, s_e = native.momentum(
         xa, va, hc, m_cols, pc / rc**2, rc, cols(c), idx, alpha=params.alpha,
         beta=params.beta, eps=params.eps, kernel=kern, dim=dim, viscous=scene.viscosity,
         own=scene.energy_form == "own", include=include, mirror=mirror,
     )  # fmt: skip
+    acc, lj_rate = _native_lj(scene, p, params, xa, va, cols, idx, acc)
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
-                                          acc, mu_max, params.alpha)  # fmt: skip
+                                          acc, mu_max, params.alpha, lj_rate)  # fmt: skip
     return Forces(lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None,
-                  NativeTerms(s_e, xa), cols, cols_v, m_cols, pc, rc)  # fmt: skip
+                  NativeTerms(s_e, xa, include), cols, cols_v, m_cols, pc, rc)  # fmt: skip
 
 
 def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, cols,
@@ -640,10 +644,24 @@ def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa,
         cols(c), hc, idx, alpha=params.alpha, beta=params.beta, eps=params.eps, kernel=kern,
         dim=dim, viscous=scene.viscosity, include=include,
     )  # fmt: skip
+    acc, lj_rate = _native_lj(scene, p, params, xa, va, cols, idx, acc)
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
-                                          acc, mu_max, params.alpha)  # fmt: skip
+                                          acc, mu_max, params.alpha, lj_rate)  # fmt: skip
     return Forces(lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, omega,
-                  NativeTerms(s_e, xa), cols, cols_v, m_cols, pc, rc)  # fmt: skip
+                  NativeTerms(s_e, xa, include), cols, cols_v, m_cols, pc, rc)  # fmt: skip
+
+
+def _native_lj(scene: Scene, p: Particles, params: Params, xa, va, cols, idx, acc):
+    """``acc`` plus the compiled LJ wall force (eq. 12) and its rate, where the scene has LJ
+    walls (else ``acc`` and None)."""
+    walls = scene.walls
+    if walls is None or not walls.lj:
+        return acc, None
+    acc_lj, rate = native.lj(
+        xa, va, cols(p.kind == bd.WALL), idx, d_strength=params.wall_d, r0=params.wall_r0,
+        n1=walls.n1, n2=walls.n2, dim=scene.dim,
+    )  # fmt: skip
+    return acc + acc_lj, rate
 
 
 def _row_rates(scene: Scene, p: Particles, params: Params, idx, m_pts: int, include, h, c,
@@ -786,6 +804,9 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
     drho = jnp.zeros_like(f.rho)
     if scene.density == "continuity":
         phases = isinstance(scene.eos, Phases)
+        if isinstance(f.g_e, NativeTerms):  # eq. (7) and the diffusion in one compiled pass
+            drho = _native_continuity(scene, f, p, v, params)
+            return de, jnp.where(evolves, _pad(drho, n), 0.0)
         if phases:
             rate = physics.interface_continuity_rate(f.pairs, f.m_cols, f.rho_cols, f.cols_v(v))
         elif isinstance(f.g_e, BlockedTerms):  # eq. (7): sum_b m_b v_ab . grad_a W_ab
@@ -803,6 +824,16 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
             )
         drho = jnp.where(evolves, _pad(rate, n), 0.0)
     return de, drho
+
+
+def _native_continuity(scene: Scene, f: Forces, p: Particles, v: Array, params: Params):
+    """drho_a/dt of eq. (7), with delta-SPH's diffusion if on, for ``_native_forces``' rows."""
+    c = eos_of(scene, p.phase).sound_speed(f.rho, p.e)
+    return native.continuity(
+        f.g_e.x, f.cols_v(v), f.cols(f.h), f.m_cols, f.rho_cols, f.cols(c), f.pairs.j,
+        kernel=scene.kernel, dim=scene.dim, delta=params.delta if scene.delta_sph else None,
+        include=f.g_e.include,
+    )  # fmt: skip
 
 
 def _blocked_sum(f: Forces, g: Array, v: Array) -> Array:

@@ -19,6 +19,8 @@ Functions
 density : rho_a = m_a W(0, h_a) + sum_b m_b W_ab                          # eq. (6)
 momentum : dv_a = -sum_b m_b t_ab grad_a W_ab, Pi_ab in t_ab              # eqs. (5), (9)-(11)
 heating : de_a = 1/2 sum_b s_ab u_ab . x_ab with momentum's pair factors    # eq. (8)
+continuity : drho_a = sum_b m_b v_ab . grad_a W_ab (+ delta-SPH's diffusion)   # eq. (7)
+lj : the wall force on the rows from their wall neighbours, and its rate        # eq. (12)
 density_own, momentum_gradh : grad-h's own-h density (and d rho / d h) and momentum
 grid_build : the cell search of ``neighbours.GridNeighbours`` (integer output, no gradient)
 mirror : for each entry of a symmetric list, its slot in the other row (each pair once)
@@ -42,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from . import boundaries as bd
 from . import kernels, physics
 
 __all__ = [
@@ -51,6 +54,8 @@ __all__ = [
     "density",
     "momentum",
     "heating",
+    "continuity",
+    "lj",
     "density_own",
     "momentum_gradh",
     "grid_build",
@@ -71,6 +76,9 @@ FLAGS = (
 )
 
 _state: dict = {}
+# the passes of native_pairs.cc, each with a float32 and a float64 handler (Jsph<name>F32/F64)
+PASSES = ("Density", "Momentum", "Heating", "Continuity", "Lj", "Grid", "DensityOwn",
+          "MomentumGradH")  # fmt: skip
 
 
 def _cache_dir() -> Path:
@@ -105,7 +113,7 @@ def _load() -> bool:
         return _state["ok"]
     try:
         lib = ctypes.cdll.LoadLibrary(str(_build()))
-        for name in ("Density", "Momentum", "Heating", "Grid", "DensityOwn", "MomentumGradH"):
+        for name in PASSES:
             for dt in ("F32", "F64"):
                 fn = getattr(lib, f"Jsph{name}{dt}")
                 jax.ffi.register_ffi_target(
@@ -366,6 +374,152 @@ def heating(x: Array, u: Array, s_e: Array, idx: Array, *, dim: int) -> Array:
     idx : [R, K] the neighbour list ``momentum`` was given.
     """
     return _heating(dim, x, u, s_e, idx)
+
+
+# ---- continuity ------------------------------------------------------------------------
+
+
+def _continuity_ref(kname, dim, diffuse, x, v, h, m, rho, c, inc, idx, delta) -> Array:
+    """The JAX form of ``continuity``."""
+    pairs = _geometry(kname, dim, x, h, inc, idx)
+    rate = physics.continuity_rate(pairs, m, v)
+    if diffuse:
+        rate = rate + physics.density_diffusion(pairs, m, rho, c, delta[0])
+    return rate
+
+
+def _continuity_call(kname, dim, diffuse, x, v, h, m, rho, c, inc, idx, delta) -> Array:
+    call = jax.ffi.ffi_call(
+        _target("continuity", x.dtype),
+        jax.ShapeDtypeStruct(idx.shape[:1], x.dtype),
+        vmap_method="sequential",
+    )
+    sigma = kernels.get(kname).sigma(dim)
+    pts = jnp.concatenate([x, v, jnp.stack([h, m, rho, c, inc], axis=1)], axis=1)
+    return call(pts, idx.astype(jnp.int32), delta, dim=np.int64(dim),
+                kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma),
+                diffuse=diffuse)  # fmt: skip
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2))
+def _continuity(kname, dim, diffuse, x, v, h, m, rho, c, inc, idx, delta):
+    return _continuity_call(kname, dim, diffuse, x, v, h, m, rho, c, inc, idx, delta)
+
+
+def _continuity_fwd(kname, dim, diffuse, *args):
+    return _continuity_call(kname, dim, diffuse, *args), args
+
+
+def _continuity_bwd(kname, dim, diffuse, res, g):
+    x, v, h, m, rho, c, inc, idx, delta = res
+
+    def ref(x_, v_, h_, m_, rho_, c_, delta_):
+        return _continuity_ref(kname, dim, diffuse, x_, v_, h_, m_, rho_, c_, inc, idx, delta_)
+
+    _, vjp = jax.vjp(ref, x, v, h, m, rho, c, delta)
+    gx, gv, gh, gm, grho, gc, gdelta = vjp(g)
+    return gx, gv, gh, gm, grho, gc, None, None, gdelta
+
+
+_continuity.defvjp(_continuity_fwd, _continuity_bwd)
+
+
+def continuity(x: Array, v: Array, h: Array, m: Array, rho: Array, c: Array, idx: Array, *,
+               kernel: kernels.Kernel, dim: int, delta=None,
+               include: Array | None = None) -> Array:  # fmt: skip
+    """The continuity density's rate for the rows of ``idx``, with delta-SPH's diffusion:
+
+        drho_a/dt = sum_b m_b v_ab . grad_a W_ab                            # eq. (7)
+                    + 2 delta h_ab c_ab sum_b (m_b / rho_b) (rho_a - rho_b)
+                      x_ab . grad_a W_ab / (r_ab^2 + 0.01 h_ab^2)       (Molteni & Colagrossi)
+
+    Parameters
+    ----------
+    x, v, h, m, rho, c : per point [M, ...]: position, velocity, smoothing length, mass,
+        density and sound speed (rho and c are read only by the diffusion).
+    idx : [R, K] neighbour list of the first R points; M marks an empty slot.
+    delta : the diffusion's coefficient (differentiable), or None: no diffusion.
+    include : [M] bool, the points that take part in the sums (default all).
+
+    Returns
+    -------
+    [R] ``physics.continuity_rate`` (+ ``physics.density_diffusion``), h_ab the pair mean.
+    """
+    inc = jnp.ones_like(h) if include is None else include.astype(h.dtype)
+    diffuse = delta is not None
+    coef = jnp.reshape(jnp.asarray(0.0 if delta is None else delta, x.dtype), (1,))
+    return _continuity(kernel.name, dim, diffuse, x, v, h, m, rho, c, inc, idx, coef)
+
+
+# ---- LJ walls ---------------------------------------------------------------------------
+
+
+def _lj_ref(dim, n1, n2, x, v, wall, idx, coef):
+    """The JAX form of ``lj``."""
+    probe = physics.Pairs(idx, None, None, None, None, None, None, None)
+    dx = physics.rows(x, probe)[:, None, :] - physics.gather(x, idx)
+    listed = idx < x.shape[0]
+    r = jnp.sqrt(jnp.where(listed, jnp.sum(dx * dx, axis=-1), 1.0))
+    if dim == 1:
+        r = jnp.where(listed, jnp.abs(dx[..., 0]), 1.0)
+    wall_pair = listed & physics.gather(wall > 0, idx)
+    dv = physics.rows(v, probe)[:, None, :] - physics.gather(v, idx)
+    d, r0 = coef[0], coef[1]
+    acc = bd.lj_acceleration(dx, r, wall_pair, d, r0, n1, n2)
+    return acc, bd.lj_frequency(dx, r, dv, wall_pair, d, r0, n1, n2)
+
+
+def _lj_call(dim, n1, n2, x, v, wall, idx, coef):
+    r = idx.shape[0]
+    call = jax.ffi.ffi_call(
+        _target("lj", x.dtype),
+        (jax.ShapeDtypeStruct((r, dim), x.dtype), jax.ShapeDtypeStruct((r,), x.dtype)),
+        vmap_method="sequential",
+    )
+    pts = jnp.concatenate([x, v, wall[:, None]], axis=1)
+    return call(pts, idx.astype(jnp.int32), coef, dim=np.int64(dim), n1=np.int64(n1),
+                n2=np.int64(n2))  # fmt: skip
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2))
+def _lj(dim, n1, n2, x, v, wall, idx, coef):
+    return _lj_call(dim, n1, n2, x, v, wall, idx, coef)
+
+
+def _lj_fwd(dim, n1, n2, *args):
+    return _lj_call(dim, n1, n2, *args), args
+
+
+def _lj_bwd(dim, n1, n2, res, g):
+    x, v, wall, idx, coef = res
+    _, vjp = jax.vjp(lambda x_, v_, c_: _lj_ref(dim, n1, n2, x_, v_, wall, idx, c_), x, v, coef)
+    gx, gv, gc = vjp(g)
+    return gx, gv, None, None, gc
+
+
+_lj.defvjp(_lj_fwd, _lj_bwd)
+
+
+def lj(x: Array, v: Array, wall: Array, idx: Array, *, d_strength, r0, n1: int, n2: int,
+       dim: int) -> tuple[Array, Array]:  # fmt: skip
+    """The Lennard-Jones wall force on the rows of ``idx`` from their listed wall neighbours,
+    and each row's highest rate in it (``boundaries.lj_acceleration``, ``lj_frequency``):
+
+        f_ab = D [(r0/r)^n1 - (r0/r)^n2] x_ab / r^2  for r < r0             # eq. (12)
+
+    Parameters
+    ----------
+    x, v : [M, d] the points' positions and velocities.
+    wall : [M] bool, the wall particles (the only neighbours that push).
+    idx : [R, K] neighbour list of the first R points; M marks an empty slot.
+    d_strength, r0 : D and r0 of eq. (12) (differentiable).  n1, n2 : its exponents.
+
+    Returns
+    -------
+    acc : [R, d] the summed force per unit mass.  rate : [R] the stiffness rate bounding dt.
+    """
+    coef = jnp.stack([jnp.asarray(a, x.dtype) for a in (d_strength, r0)])
+    return _lj(dim, int(n1), int(n2), x, v, wall.astype(x.dtype), idx, coef)
 
 
 # ---- grad-h ------------------------------------------------------------------------------

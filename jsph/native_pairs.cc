@@ -1,7 +1,9 @@
 // jsph's compiled pair sums: the summation density (eq. 6), the momentum (eq. 5) with
 // Monaghan's artificial viscosity (eqs. 9-11) and the energy (eq. 8), each one loop over a
-// row's listed pairs; grad-h's own-h density and momentum (density_own, momentum_gradh); and
-// the cell search that builds those lists (grid_build).
+// row's listed pairs; the continuity density's rate (eq. 7, with delta-SPH's diffusion); the
+// Lennard-Jones wall force (eq. 12);
+// grad-h's own-h density and momentum (density_own, momentum_gradh); and the cell search that
+// builds those lists (grid_build).
 //
 // The same equations as jsph/physics.py (geometry, summation_density, pressure_term,
 // viscosity, momentum_rate), for a dense neighbour list idx[R, K] (M marks an empty slot)
@@ -231,6 +233,96 @@ void heating(const T* pts, const int32_t* idx, const T* se, int64_t R, int64_t K
       sum += s_row[k] * ux;  // s is 0 off the list
     }
     de[a] = T(0.5) * sum;
+  }
+}
+
+// drho_a/dt = sum_b m_b v_ab . grad_a W_ab                                     # eq. (7)
+//   + 2 delta h_ab c_ab sum_b (m_b / rho_b) (rho_a - rho_b) x_ab . grad_a W_ab
+//                                / (r_ab^2 + 0.01 h_ab^2)     (delta-SPH, with `diffuse`)
+// grad_a W_ab = (dW/dr)_ab x_ab / r_ab, so v_ab . grad_a W_ab = (dW/dr) / r v_ab . x_ab and
+// x_ab . grad_a W_ab = (dW/dr) r_ab.  The equations of physics.continuity_rate and
+// physics.density_diffusion.  pts[M, 2 D + 5]: x (D), v (D), h, m, rho, c, include
+template <typename T, int KER, int D>
+void continuity(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T sigma,
+                T delta, bool diffuse, T* out) {
+  constexpr int W = 2 * D + 5, H = 2 * D;
+#pragma omp parallel for schedule(static)
+  for (int64_t a = 0; a < R; ++a) {
+    const T* pa = pts + a * W;
+    const T ha = pa[H], ra = pa[H + 2], ca = pa[H + 3];
+    const int32_t* row = idx + a * K;
+    const int64_t n = listed_prefix(row, K, M);
+    T s = 0, sd = 0;
+    // no branch in the loop (SIMD lanes): an empty or excluded slot reads point 0, weight 0
+#pragma omp simd reduction(+ : s, sd)
+    for (int64_t k = 0; k < n; ++k) {
+      const int32_t b = row[k];
+      const bool listed = b < M;
+      const T* pb = pts + int64_t(listed ? b : 0) * W;
+      const bool on = listed & (pb[H + 4] != T(0));
+      T dx[D], vx;
+      T r = separation<T, D>(pa, pb, dx, vx);
+      r = on ? r : T(1);
+      const T hab = T(0.5) * (ha + pb[H]);
+      T f, df;
+      Kern<T, KER, D>::f_df(r / hab, f, df);
+      const T dwdr = on ? sigma / (ipow<T, D>(hab) * hab) * df : T(0);
+      const T mb = pb[H + 1];
+      s += mb * dwdr / r * vx;
+      if (diffuse) {
+        const T rb = pb[H + 2], cab = T(0.5) * (ca + pb[H + 3]);
+        sd += hab * cab * mb / rb * (ra - rb) * dwdr * r / (r * r + T(0.01) * hab * hab);
+      }
+    }
+    out[a] = s + T(2) * delta * sd;
+  }
+}
+
+// The wall force of eq. (12) on the rows, from their listed wall neighbours, and each row's
+// highest rate in it (for the time step), as jsph/boundaries.py's lj_acceleration and
+// lj_frequency:
+//   f_ab = D [(r0/r)^n1 - (r0/r)^n2] x_ab / r^2  for r < r0                     # eq. (12)
+//   omega_a^2 = max_b max(k_ab, (n1 w_ab / r0)^2), k_ab = D [(n1+1) q^n1 - (n2+1) q^n2] / r^2
+//   (r < r0), w_ab = max(0, -v_ab . x_ab / r) (r < 2 r0);  omega_a >= 1e-150
+// pts[M, 2 D + 1]: x (D), v (D), wall (1: a wall particle)
+template <typename T>
+inline T ipow_n(T q, int64_t n) {
+  T out = 1;
+  for (int64_t i = 0; i < n; ++i) out *= q;
+  return out;
+}
+
+template <typename T, int D>
+void lj(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T d, T r0,
+        int64_t n1, int64_t n2, T* acc, T* rate) {
+  constexpr int W = 2 * D + 1;
+#pragma omp parallel for schedule(static)
+  for (int64_t a = 0; a < R; ++a) {
+    const T* pa = pts + a * W;
+    const int32_t* row = idx + a * K;
+    const int64_t n = listed_prefix(row, K, M);
+    T f[D] = {};
+    T kmax = 0;
+    for (int64_t k = 0; k < n; ++k) {
+      const int32_t b = row[k];
+      if (b >= M) continue;
+      const T* pb = pts + int64_t(b) * W;
+      if (pb[2 * D] == T(0)) continue;  // only wall neighbours push
+      T dx[D], vx;
+      const T r = separation<T, D>(pa, pb, dx, vx);
+      if (r < T(2) * r0) {
+        const T w = std::max(-vx / r, T(0)) * T(n1) / r0;
+        kmax = std::max(kmax, w * w);
+      }
+      if (r < r0) {
+        const T q = r0 / r, q1 = ipow_n(q, n1), q2 = ipow_n(q, n2);
+        const T mag = d * (q1 - q2) / (r * r);
+        for (int i = 0; i < D; ++i) f[i] += mag * dx[i];
+        kmax = std::max(kmax, d * (T(n1 + 1) * q1 - T(n2 + 1) * q2) / (r * r));
+      }
+    }
+    for (int i = 0; i < D; ++i) acc[a * D + i] = f[i];
+    rate[a] = std::sqrt(std::max(kmax, T(1e-300)));
   }
 }
 
@@ -812,6 +904,48 @@ ffi::Error MomentumGradHImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx,
   return dispatch(kernel, dim, run);
 }
 
+template <ffi::DataType DT>
+ffi::Error ContinuityImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buffer<DT> coef,
+                          ffi::ResultBuffer<DT> drho, int64_t dim, int64_t kernel,
+                          double sigma, bool diffuse) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || !width_ok(ps[1], dim, 2, 5))
+    return ffi::Error::InvalidArgument("points must be [M, 2 dim + 5]");
+  if (coef.element_count() != 1) return ffi::Error::InvalidArgument("coef must be (delta,)");
+  const int64_t R = shape[0], K = shape[1], M = ps[0];
+  const T delta = coef.typed_data()[0];
+  auto run = [&](auto ker, auto d) {
+    continuity<T, decltype(ker)::value, decltype(d)::value>(
+        pts.typed_data(), idx.typed_data(), R, K, M, T(sigma), delta, diffuse,
+        drho->typed_data());
+  };
+  return dispatch(kernel, dim, run);
+}
+
+template <ffi::DataType DT>
+ffi::Error LjImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buffer<DT> coef,
+                  ffi::ResultBuffer<DT> acc, ffi::ResultBuffer<DT> rate, int64_t dim, int64_t n1,
+                  int64_t n2) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || !width_ok(ps[1], dim, 2, 1))
+    return ffi::Error::InvalidArgument("points must be [M, 2 dim + 1]");
+  if (coef.element_count() != 2) return ffi::Error::InvalidArgument("coef must be (D, r0)");
+  if (n1 < 0 || n2 < 0) return ffi::Error::InvalidArgument("exponents must be >= 0");
+  const int64_t R = shape[0], K = shape[1], M = ps[0];
+  const T* cf = coef.typed_data();
+  const T* p = pts.typed_data();
+  const int32_t* ix = idx.typed_data();
+  T *out = acc->typed_data(), *om = rate->typed_data();
+  if (dim == 1) lj<T, 1>(p, ix, R, K, M, cf[0], cf[1], n1, n2, out, om);
+  if (dim == 2) lj<T, 2>(p, ix, R, K, M, cf[0], cf[1], n1, n2, out, om);
+  if (dim == 3) lj<T, 3>(p, ix, R, K, M, cf[0], cf[1], n1, n2, out, om);
+  return ffi::Error::Success();
+}
+
 ffi::Error MirrorImpl(ffi::Buffer<ffi::S32> idx, ffi::ResultBuffer<ffi::S32> mirror,
                       ffi::ResultBuffer<ffi::S32> missing, int64_t points) {
   auto shape = idx.dimensions();
@@ -917,6 +1051,36 @@ JSPH_DENSITY_OWN_HANDLER(JsphDensityOwnF64, ffi::F64)
 
 JSPH_MOMENTUM_GRADH_HANDLER(JsphMomentumGradHF32, ffi::F32)
 JSPH_MOMENTUM_GRADH_HANDLER(JsphMomentumGradHF64, ffi::F64)
+
+#define JSPH_CONTINUITY_HANDLER(NAME, DT)                                                  \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, ContinuityImpl<DT>,                                  \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim")                                  \
+                                    .Attr<int64_t>("kernel")                               \
+                                    .Attr<double>("sigma")                                 \
+                                    .Attr<bool>("diffuse"));
+
+JSPH_CONTINUITY_HANDLER(JsphContinuityF32, ffi::F32)
+JSPH_CONTINUITY_HANDLER(JsphContinuityF64, ffi::F64)
+
+#define JSPH_LJ_HANDLER(NAME, DT)                                                          \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, LjImpl<DT>,                                          \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim")                                  \
+                                    .Attr<int64_t>("n1")                                   \
+                                    .Attr<int64_t>("n2"));
+
+JSPH_LJ_HANDLER(JsphLjF32, ffi::F32)
+JSPH_LJ_HANDLER(JsphLjF64, ffi::F64)
 
 // mirror_slots, for each pair once (integers only: one handler)
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JsphMirror, MirrorImpl,

@@ -63,8 +63,9 @@ class Scene:
         says which scenes can), or None for whole [R, K] arrays.
     native : evaluate the density and momentum pair sums with jsph's compiled C++ passes
         (``jsph.native``: one loop per pass, on all cores; gradients those of the JAX
-        equations).  For the cubic, quintic or Wendland kernel, summation density, the pair
-        mean h, one phase and no term beyond viscosity and energy; walls only as ghosts.
+        equations).  For the cubic, quintic or Wendland kernel, one phase, either density
+        (with delta-SPH's diffusion) and no term beyond viscosity, energy and gravity; walls
+        as ghosts, wall particles and LJ (``native_gaps`` names what it does not cover).
     """
 
     dim: int = 1
@@ -153,20 +154,16 @@ class Scene:
         can run it)."""
         from .native import KERNELS
 
-        w = self.walls
         unsupported = {
             f"kernel {self.kernel.name!r} (native: {', '.join(KERNELS)})": self.kernel.name
             not in KERNELS,
-            f"density={self.density!r}": self.density != "summation",
             "several phases": isinstance(self.eos, Phases),
             "switch": self.switch,
             "conductivity": self.conductivity,
             "laminar": self.laminar,
-            "delta_sph": self.delta_sph,
             "penalty": self.penalty,
             "surface_tension": self.surface_tension,
             "drive": self.drive is not None,
             "damping": self.damping is not None,
-            "wall particles (lj or dynamic walls)": w is not None and (w.lj or w.dynamic),
         }
         return [name for name, on in unsupported.items() if on]

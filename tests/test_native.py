@@ -149,11 +149,16 @@ SLOW = pytest.mark.slow
 
 
 @pytest.mark.parametrize("cfg", [st.DEFAULT, pytest.param(st.BOOK, marks=SLOW),
-                                 pytest.param(st.DEFAULT.replace(energy_form="own"), marks=SLOW)],
-                         ids=["default", "book", "own-energy"])  # fmt: skip
+                                 pytest.param(st.DEFAULT.replace(energy_form="own"), marks=SLOW),
+                                 st.DEFAULT.replace(density="continuity"),
+                                 pytest.param(st.problem("wall", wall="lj"), marks=SLOW),
+                                 pytest.param(st.problem("wall", wall="adami"), marks=SLOW)],
+                         ids=["default", "book", "own-energy", "continuity", "lj-wall",
+                              "adami-wall"])  # fmt: skip
 def test_shock_tube_native_matches_jax(cfg):
     a = st.run(cfg.replace(t_end=0.05, native=False))
     b = st.run(cfg.replace(t_end=0.05, native=True))
+    assert (a["backend"], b["backend"]) == ("xla", "native")
     assert a["steps"] == b["steps"] > 5
     for k in ("x", "v", "rho", "e"):
         np.testing.assert_allclose(b["final"][k], a["final"][k], rtol=1e-10, atol=1e-12)
@@ -209,7 +214,7 @@ def test_box_step_native_matches_jax(dim, side):
 
 @pytest.mark.parametrize(
     "changes, named",
-    [({"switch": True}, "switch"), ({"density": "continuity"}, "density='continuity'"),
+    [({"switch": True}, "switch"), ({"laminar": True, "energy": False}, "laminar"),
      ({"kernel": kernels.Gaussian()}, "kernel 'gaussian'"),
      ({"conductivity": True}, "conductivity")],
 )  # fmt: skip
@@ -252,18 +257,18 @@ def test_a_missing_compiler_is_named_before_tracing(monkeypatch):
         grid.allocate(jnp.zeros((4, 2)))
 
 
-@pytest.mark.parametrize("boundary", ["ghost", "dynamic"])
+@pytest.mark.parametrize("boundary", ["ghost", "adami", "lj+dynamic"])
 @pytest.mark.slow
 def test_pipe_native_matches_jax(boundary):
-    """The pipe shock tube (3 000 particles, rebuilds included): with ghost walls the
-    compiled search and sums, with wall particles the compiled search alone."""
+    """The pipe shock tube (3 000 particles, rebuilds included) on the compiled search and
+    sums: ghost walls, generalised walls, LJ walls (eq. 12) with dynamic particles."""
     from jsph.scenes import pipe_shock_tube as pst
 
     cfg = pst.PipeShockTube(boundary=boundary, n_fluid=3000, length=0.15, window=(-0.1, 0.1))
     runs = []
     for nat in (False, True):
         scene, p, params, search = pst.build(cfg.replace(native=nat))
-        assert search.native == nat and scene.native == (nat and boundary == "ghost")
+        assert search.native == nat and scene.native == nat
         runs.append(integrate.run(scene, p, params, t_end=0.012, search=search,
                                   keep_frames=False))  # fmt: skip
     a, b = runs
@@ -271,3 +276,62 @@ def test_pipe_native_matches_jax(boundary):
     for k in ("x", "v", "rho", "e"):
         np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),
                                    rtol=1e-10, atol=1e-13)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "scene_kind, boundary, delta",
+    [("tank", "ghost", None), ("tank", "adami", 0.1), ("dam-break", "adami", None),
+     pytest.param("dam-break", "ghost", 0.1, marks=SLOW)],
+)  # fmt: skip
+def test_water_native_matches_jax(scene_kind, boundary, delta):
+    """Water (continuity density, eq. 7, with delta-SPH's diffusion or without; gravity;
+    ghost or generalised walls) on the compiled search and sums equals XLA's path over a run
+    with list rebuilds: the tank shaken off its layout, the dam break's collapsing column."""
+    from jsph.scenes import dam_break as db
+    from jsph.scenes import tank
+
+    if scene_kind == "tank":
+        cfg, mod, t_end = tank.Tank(n=10, settle=0.0, delta=delta, boundary=boundary), tank, 0.1
+    else:
+        cfg, mod, t_end = db.DamBreak(n=6, delta=delta, boundary=boundary), db, 0.15
+    runs = []
+    for nat in (False, True):
+        scene, p, params, search = mod.build(dataclasses.replace(cfg, native=nat))
+        assert scene.native == nat and search.native == nat
+        if scene_kind == "tank":  # off the layout, so that the water moves and lists rebuild
+            p = p._replace(v=jnp.where(p.mobile[:, None], jnp.sin(9.0 * p.x[:, ::-1]), 0))
+        runs.append(integrate.run(scene, p, params, t_end=t_end, search=search,
+                                  keep_frames=False))  # fmt: skip
+    a, b = runs
+    assert a.backend == "xla" and b.backend == "native"
+    assert a.steps == b.steps > 10
+    moved = np.max(np.linalg.norm(np.asarray(b.particles.x - p.x), axis=1))
+    assert moved > search.skin  # the list was rebuilt on the way
+    for k in ("x", "v", "rho"):
+        np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),
+                                   rtol=1e-10, atol=1e-12, err_msg=k)  # fmt: skip
+
+
+def test_water_native_gradient_is_the_jax_one():
+    """d(loss)/d(alpha, delta) through a short tank rollout with generalised walls, the
+    compiled continuity pass's VJP against XLA's path."""
+    from jsph.scenes import tank
+
+    cfg = tank.Tank(n=8, settle=0.0, delta=0.1, boundary="adami")
+    grads = []
+    for nat in (False, True):
+        scene, p, params, search = tank.build(dataclasses.replace(cfg, native=nat))
+        scene = dataclasses.replace(scene, dt=2e-4)
+        p = p._replace(v=jnp.where(p.mobile[:, None], 0.2 * jnp.sin(9.0 * p.x[:, ::-1]), 0))
+        carry = integrate.initial_carry(scene, search, p, params, 1.0)
+        step = integrate.make_step(scene, search)
+
+        def loss(pr, carry=carry, step=step):
+            out = integrate.scan_steps(step, carry, pr, 20)
+            return jnp.sum(out.particles.rho * out.particles.x[:, 0])
+
+        grads.append(jax.grad(loss)(params))
+    for name in ("alpha", "delta"):
+        a, b = getattr(grads[0], name), getattr(grads[1], name)
+        assert abs(float(a)) > 0
+        np.testing.assert_allclose(float(b), float(a), rtol=1e-10, err_msg=name)

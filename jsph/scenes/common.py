@@ -10,6 +10,8 @@ scenes).  A scene imports these from here, never from a sibling scene.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -22,6 +24,7 @@ from ..state import Params, Particles
 
 __all__ = [
     "check_water_terms",
+    "compiled_backend",
     "ghost_box_search",
     "wall_lattice",
     "water_box",
@@ -41,17 +44,27 @@ def check_water_terms(cfg) -> None:
         raise ValueError(f"nu must be >= 0 (or None: off), got nu={cfg.nu}")
 
 
-def ghost_box_search(extent: tuple[float, ...], h: float, kern, kind: str = "grid"):
+def compiled_backend(native: bool | None) -> bool:
+    """A configuration's ``native`` resolved: None (auto) takes jsph's compiled passes
+    wherever they build and JAX computes on the CPU (``jsph.native.auto``)."""
+    from .. import native as compiled
+
+    return compiled.auto() if native is None else bool(native)
+
+
+def ghost_box_search(extent: tuple[float, ...], h: float, kern, kind: str = "grid",
+                     native: bool = False):  # fmt: skip
     """The search (``kind``: ``neighbours.choose``) and ghost reach of a box [0, extent] with
     ghost walls: cut-off 1.3 x the kernel support (room for h to vary), skin h / 2, the box
-    padded by the images."""
+    padded by the images.  ``native``: the grid search's list built by the compiled pass."""
     r_cut = kern.support * h * 1.3
     skin = 0.5 * h
     reach = r_cut + skin
     pad = 2 * reach + 2 * kern.support * h
     search = nb.GridNeighbours(
-        lo=(-pad,) * len(extent), hi=tuple(e + pad for e in extent), r_cutoff=r_cut, skin=skin
-    )
+        lo=(-pad,) * len(extent), hi=tuple(e + pad for e in extent), r_cutoff=r_cut, skin=skin,
+        native=native,
+    )  # fmt: skip
     return nb.choose(search, kind), reach
 
 
@@ -85,6 +98,7 @@ def water_box(
     at_rest: bool = True,
     search: str = "grid",
     boundary: str = "ghost",
+    native: bool | None = None,
 ):
     """Water on a lattice filling [0, fluid[k]] on every axis, in an open-topped tank.
 
@@ -95,7 +109,8 @@ def water_box(
     with the water's pressure extrapolated, ``Walls.extrapolate``).  ``at_rest``: the water
     stays near its layout, so ghost image slots are sized for it
     (``boundaries.sized_for``); otherwise every image type gets one slot per particle.
-    ``search``: the neighbour search (``neighbours.choose``).
+    ``search``: the neighbour search (``neighbours.choose``).  ``native``: jsph's compiled
+    pair sums and grid search (``jsph.native``; None: wherever they build).
     Cole's EOS (eq. 13), continuity density (eq. 7), no energy equation, artificial
     viscosity alpha (beta = 0); with ``delta`` the density diffusion, with ``nu`` the
     laminar viscosity.  The initial density is hydrostatic,
@@ -112,7 +127,8 @@ def water_box(
     kern = kernels.CubicSpline()
     h = eta * spacing
     extent = tuple(tank[: dim - 1]) + (headroom * fluid[-1],)
-    search, reach = ghost_box_search(extent, h, kern, search)
+    compiled = compiled_backend(native)
+    search, reach = ghost_box_search(extent, h, kern, search, compiled)
     if boundary not in WATER_WALLS:
         raise ValueError(f"boundary must be one of {WATER_WALLS}, got {boundary!r}")
     kind = np.full(len(x), FLUID)
@@ -164,6 +180,10 @@ def water_box(
         gravity=(0.0,) * (dim - 1) + (-g,),
         delta_sph=delta is not None,
         laminar=nu is not None,
+    )
+    # auto: the compiled sums where they cover the terms; asked for, they refuse what not
+    scene = dataclasses.replace(
+        scene, native=compiled and (native is not None or not scene.native_gaps())
     )
     params = Params(
         alpha=jnp.asarray(alpha, dt_),

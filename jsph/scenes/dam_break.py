@@ -66,6 +66,9 @@ class DamBreak:
     # Martin & Moyce is 0.198 where ghost walls' is 0.263, at the same cost, nothing through)
     # or "ghost" (mirror images)
     boundary: str = "adami"
+    # jsph's compiled pair sums and grid search (jsph.native): None (auto) wherever they build
+    # and cover the terms, True (refuses terms they do not cover) or False (XLA's path)
+    native: bool | None = None
 
     def validate(self) -> None:
         nb.check_search(self.search)
@@ -112,6 +115,7 @@ def build(cfg: DamBreak):
         at_rest=False,
         search=cfg.search,
         boundary=cfg.boundary,
+        native=cfg.native,
     )
 
 

@@ -76,10 +76,10 @@ class PipeShockTube:
         wall surface before any backstop acted: a wall model holds with ``crossed`` 0.
     skin : neighbour-list skin in units of the largest h.
     native : jsph's compiled neighbour search (``GridNeighbours(native=True)``: the same
-        lists, a rebuild about 15x faster), and with ghost walls alone the compiled pair
-        sums too (``Scene.native``; wall particles' terms are not compiled, so with them
-        the sums stay XLA's; the result's ``native_sums`` says which).  None (the
-        default): both wherever they build here (a C++ compiler present), XLA's otherwise.
+        lists, a rebuild about 15x faster) and compiled pair sums (``Scene.native``: every
+        wall model's terms, LJ's eq. 12 included; the generalised walls' extrapolation
+        stays XLA's).  None (the default): both wherever they build here (a C++ compiler
+        present), XLA's otherwise.
     """
 
     boundary: str = "ghost"
@@ -321,7 +321,7 @@ def build(cfg: PipeShockTube):
         walls=walls,
     )
     # the compiled search wherever it builds (auto) or asked for; the compiled sums with
-    # it where they cover the scene (ghost walls: not wall particles' terms)
+    # it where they cover the scene
     compiled = cfg.native if cfg.native is not None else native.auto()
     scene = dataclasses.replace(scene, native=compiled and not scene.native_gaps())
     once = scene.native  # the compiled sums evaluate each pair once (GridNeighbours.mirror)

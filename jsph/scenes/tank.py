@@ -49,6 +49,9 @@ class Tank:
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
     boundary: str = "ghost"  # "ghost" (mirror images) or "adami" (generalised wall particles)
+    # jsph's compiled pair sums and grid search (jsph.native): None (auto) wherever they build
+    # and cover the terms, True (refuses terms they do not cover) or False (XLA's path)
+    native: bool | None = None
 
     def validate(self) -> None:
         nb.check_search(self.search)
@@ -91,6 +94,7 @@ def build(cfg: Tank):
         nu=cfg.nu,
         search=cfg.search,
         boundary=cfg.boundary,
+        native=cfg.native,
     )
 
 
