@@ -271,14 +271,20 @@ def extrapolated_walls(scene: Scene, p: Particles, h: Array, idx: Array):
     fluid (``physics.wall_extrapolation``), their density from the EOS, their mass at their
     fixed volume m / rho; and the velocities the viscous terms see (the walls':
     ``boundaries.wall_velocity``).  A wall particle with no fluid in reach keeps its state."""
-    pairs = physics.geometry(p.x, h, idx, scene.kernel, scene.dim)
     eos = eos_of(scene, p.phase)
     g = None if scene.gravity is None else _gravity(scene, p.x.dtype)
     pres = eos.pressure(p.rho, p.e)
     fluid, target = p.kind == bd.FLUID, p.kind == bd.WALL
-    den, (p_w, e_w, v_w), lift = physics.wall_extrapolation(
-        pairs, fluid, target, (pres, p.e, p.v), p.rho, g
-    )
+    if scene.native:
+        den, (p_w, e_w, v_w), lift = native.wall_extrapolation(
+            p.x, h, idx, fluid, target, (pres, p.e, p.v), p.rho, g, kernel=scene.kernel,
+            dim=scene.dim,
+        )  # fmt: skip
+    else:
+        pairs = physics.geometry(p.x, h, idx, scene.kernel, scene.dim)
+        den, (p_w, e_w, v_w), lift = physics.wall_extrapolation(
+            pairs, fluid, target, (pres, p.e, p.v), p.rho, g
+        )
     wall = target & (den > 0)
     e = jnp.where(wall, e_w, p.e)
     rho = jnp.where(wall, eos.density(p_w + lift, e), p.rho)

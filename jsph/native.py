@@ -21,6 +21,7 @@ momentum : dv_a = -sum_b m_b t_ab grad_a W_ab, Pi_ab in t_ab              # eqs.
 heating : de_a = 1/2 sum_b s_ab u_ab . x_ab with momentum's pair factors    # eq. (8)
 continuity : drho_a = sum_b m_b v_ab . grad_a W_ab (+ delta-SPH's diffusion)   # eq. (7)
 lj : the wall force on the rows from their wall neighbours, and its rate        # eq. (12)
+wall_extrapolation : the generalised wall's state from the fluid (Adami et al. 2012)
 density_own, momentum_gradh : grad-h's own-h density (and d rho / d h) and momentum
 grid_build : the cell search of ``neighbours.GridNeighbours`` (integer output, no gradient)
 mirror : for each entry of a symmetric list, its slot in the other row (each pair once)
@@ -56,6 +57,7 @@ __all__ = [
     "heating",
     "continuity",
     "lj",
+    "wall_extrapolation",
     "density_own",
     "momentum_gradh",
     "grid_build",
@@ -77,8 +79,8 @@ FLAGS = (
 
 _state: dict = {}
 # the passes of native_pairs.cc, each with a float32 and a float64 handler (Jsph<name>F32/F64)
-PASSES = ("Density", "Momentum", "Heating", "Continuity", "Lj", "Grid", "DensityOwn",
-          "MomentumGradH")  # fmt: skip
+PASSES = ("Density", "Momentum", "Heating", "Continuity", "Lj", "Extrapolate", "Grid",
+          "DensityOwn", "MomentumGradH")  # fmt: skip
 
 
 def _cache_dir() -> Path:
@@ -520,6 +522,88 @@ def lj(x: Array, v: Array, wall: Array, idx: Array, *, d_strength, r0, n1: int, 
     """
     coef = jnp.stack([jnp.asarray(a, x.dtype) for a in (d_strength, r0)])
     return _lj(dim, int(n1), int(n2), x, v, wall.astype(x.dtype), idx, coef)
+
+
+# ---- generalised walls ------------------------------------------------------------------
+
+
+def _extrapolate_ref(kname, dim, x, h, src, tgt, rho, f, g, idx):
+    """The JAX form of ``wall_extrapolation``: [M, F + 2] (sum W, the fields, the lift)."""
+    pairs = _geometry(kname, dim, x, h, jnp.ones_like(h), idx)
+    den, (out,), lift = physics.wall_extrapolation(pairs, src > 0, tgt > 0, (f,), rho, g)
+    return jnp.concatenate([den[:, None], out, lift[:, None]], axis=1)
+
+
+def _extrapolate_call(kname, dim, x, h, src, tgt, rho, f, g, idx):
+    call = jax.ffi.ffi_call(
+        _target("extrapolate", x.dtype),
+        jax.ShapeDtypeStruct((x.shape[0], f.shape[1] + 2), x.dtype),
+        vmap_method="sequential",
+    )
+    sigma = kernels.get(kname).sigma(dim)
+    pts = jnp.concatenate([x, jnp.stack([h, src, tgt, rho], axis=1), f], axis=1)
+    sums = call(pts, idx.astype(jnp.int32), g, dim=np.int64(dim),
+                kernel=np.int64(KERNELS[kname]), sigma=np.float64(sigma))  # fmt: skip
+    den = sums[:, :1]
+    return jnp.concatenate([den, sums[:, 1:] / jnp.where(den > 0, den, 1.0)], axis=1)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
+def _extrapolate(kname, dim, x, h, src, tgt, rho, f, g, idx):
+    return _extrapolate_call(kname, dim, x, h, src, tgt, rho, f, g, idx)
+
+
+def _extrapolate_fwd(kname, dim, *args):
+    return _extrapolate_call(kname, dim, *args), args
+
+
+def _extrapolate_bwd(kname, dim, res, ct):
+    x, h, src, tgt, rho, f, g, idx = res
+
+    def ref(x_, h_, rho_, f_, g_):
+        return _extrapolate_ref(kname, dim, x_, h_, src, tgt, rho_, f_, g_, idx)
+
+    _, vjp = jax.vjp(ref, x, h, rho, f, g)
+    gx, gh, grho, gf, gg = vjp(ct)
+    return gx, gh, None, None, grho, gf, gg, None
+
+
+_extrapolate.defvjp(_extrapolate_fwd, _extrapolate_bwd)
+
+
+def wall_extrapolation(x: Array, h: Array, idx: Array, source: Array, target: Array,
+                       values: tuple[Array, ...], rho: Array, g: Array | None, *,
+                       kernel: kernels.Kernel, dim: int):  # fmt: skip
+    """``physics.wall_extrapolation`` (Adami, Hu & Adams 2012, eqs. 22 and 27) compiled:
+    the fields of the ``source`` rows Shepard-averaged onto the ``target`` columns,
+
+        f_w = sum_a f_a W_wa / sum_a W_wa,   lift_w = g . sum_a rho_a x_wa W_wa / sum_a W_wa,
+
+    W_wa at the pair-mean h, the sums scattered from the rows of ``idx`` onto its columns.
+
+    Parameters
+    ----------
+    x, h : [M, d], [M] the points' positions and smoothing lengths.
+    idx : [R, K] neighbour list of the first R points; M marks an empty slot.
+    source, target : [M] bool, the points extrapolated from and onto.
+    values : fields to extrapolate, [M] or [M, d] each.  rho : [M] (the lift).
+    g : [d] gravity, or None.
+
+    Returns
+    -------
+    (sum_a W_wa [M], the extrapolated fields, the lift [M]), as the JAX function's.
+    """
+    cols = [v[:, None] if v.ndim == 1 else v for v in values]
+    f = jnp.concatenate(cols, axis=1)
+    gv = jnp.zeros(dim, x.dtype) if g is None else jnp.asarray(g, x.dtype)
+    res = _extrapolate(kernel.name, dim, x, h, source.astype(x.dtype),
+                       target.astype(x.dtype), rho, f, gv, idx)  # fmt: skip
+    out, at = [], 1
+    for v in values:
+        k = 1 if v.ndim == 1 else v.shape[1]
+        out.append(res[:, at] if v.ndim == 1 else res[:, at : at + k])
+        at += k
+    return res[:, 0], tuple(out), res[:, -1]
 
 
 # ---- grad-h ------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 // jsph's compiled pair sums: the summation density (eq. 6), the momentum (eq. 5) with
 // Monaghan's artificial viscosity (eqs. 9-11) and the energy (eq. 8), each one loop over a
 // row's listed pairs; the continuity density's rate (eq. 7, with delta-SPH's diffusion); the
-// Lennard-Jones wall force (eq. 12);
+// Lennard-Jones wall force (eq. 12); the generalised wall's extrapolation;
 // grad-h's own-h density and momentum (density_own, momentum_gradh); and the cell search that
 // builds those lists (grid_build).
 //
@@ -323,6 +323,60 @@ void lj(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, T d, 
     }
     for (int i = 0; i < D; ++i) acc[a * D + i] = f[i];
     rate[a] = std::sqrt(std::max(kmax, T(1e-300)));
+  }
+}
+
+// The generalised wall's extrapolation (Adami, Hu & Adams 2012, eqs. 22, 27) as
+// jsph/physics.py's wall_extrapolation: each source row a scatters onto its listed target
+// columns w the sums S_w = sum_a W_wa [1, f_a (F fields), rho_a (x_w - x_a) . g], into
+// per-thread buffers (static schedule: reproducible sums) added after the loop.
+// pts[M, D + 4 + F]: x (D), h, source, target, rho, f (F);  out[M, F + 2]: S (0 off target)
+template <typename T, int KER, int D>
+void extrapolate(const T* pts, const int32_t* idx, int64_t R, int64_t K, int64_t M, int64_t F,
+                 T sigma, const T* g, T* out) {
+  const int64_t W = D + 4 + F, A = F + 2;
+  const int nt = omp_get_max_threads();
+  std::vector<T> buf(size_t(nt) * M * A, T(0));
+#pragma omp parallel
+  {
+    T* mine = buf.data() + size_t(omp_get_thread_num()) * M * A;
+#pragma omp for schedule(static, 64)
+    for (int64_t a = 0; a < R; ++a) {
+      const T* pa = pts + a * W;
+      if (pa[D + 1] == T(0)) continue;  // not a source row
+      const T ha = pa[D], rho_a = pa[D + 3];
+      const int32_t* row = idx + a * K;
+      const int64_t n = listed_prefix(row, K, M);
+      for (int64_t k = 0; k < n; ++k) {
+        const int32_t b = row[k];
+        if (b >= M) continue;
+        const T* pb = pts + int64_t(b) * W;
+        if (pb[D + 2] == T(0)) continue;  // not a target column
+        T xg = 0, r2 = 0;
+        for (int d = 0; d < D; ++d) {
+          const T dx = pb[d] - pa[d];  // x_w - x_a
+          r2 += dx * dx;
+          xg += dx * g[d];
+        }
+        const T r = D == 1 ? std::fabs(pb[0] - pa[0]) : std::sqrt(r2);
+        const T hab = T(0.5) * (ha + pb[D]);
+        T f, df;
+        Kern<T, KER, D>::f_df(r / hab, f, df);
+        const T w = sigma / ipow<T, D>(hab) * f;
+        T* to = mine + int64_t(b) * A;
+        to[0] += w;
+        for (int64_t i = 0; i < F; ++i) to[1 + i] += w * pa[D + 4 + i];
+        to[F + 1] += w * rho_a * xg;
+      }
+    }
+#pragma omp for schedule(static)
+    for (int64_t b = 0; b < M; ++b) {
+      for (int64_t i = 0; i < A; ++i) {
+        T sum = 0;
+        for (int t = 0; t < nt; ++t) sum += buf[(size_t(t) * M + b) * A + i];
+        out[b * A + i] = sum;
+      }
+    }
   }
 }
 
@@ -946,6 +1000,27 @@ ffi::Error LjImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buffer<DT
   return ffi::Error::Success();
 }
 
+template <ffi::DataType DT>
+ffi::Error ExtrapolateImpl(ffi::Buffer<DT> pts, ffi::Buffer<ffi::S32> idx, ffi::Buffer<DT> g,
+                           ffi::ResultBuffer<DT> sums, int64_t dim, int64_t kernel,
+                           double sigma) {
+  using T = ffi::NativeType<DT>;
+  auto shape = idx.dimensions(), ps = pts.dimensions(), os = sums->dimensions();
+  if (shape.size() != 2) return ffi::Error::InvalidArgument("idx must be [R, K]");
+  if (ps.size() != 2 || dim < 1 || dim > 3 || ps[1] < dim + 4)
+    return ffi::Error::InvalidArgument("points must be [M, dim + 4 + F]");
+  const int64_t R = shape[0], K = shape[1], M = ps[0], F = ps[1] - dim - 4;
+  if (os.size() != 2 || os[0] != M || os[1] != F + 2)
+    return ffi::Error::InvalidArgument("sums must be [M, F + 2]");
+  if (g.element_count() != dim) return ffi::Error::InvalidArgument("g must have dim entries");
+  auto run = [&](auto ker, auto d) {
+    extrapolate<T, decltype(ker)::value, decltype(d)::value>(
+        pts.typed_data(), idx.typed_data(), R, K, M, F, T(sigma), g.typed_data(),
+        sums->typed_data());
+  };
+  return dispatch(kernel, dim, run);
+}
+
 ffi::Error MirrorImpl(ffi::Buffer<ffi::S32> idx, ffi::ResultBuffer<ffi::S32> mirror,
                       ffi::ResultBuffer<ffi::S32> missing, int64_t points) {
   auto shape = idx.dimensions();
@@ -1081,6 +1156,20 @@ JSPH_CONTINUITY_HANDLER(JsphContinuityF64, ffi::F64)
 
 JSPH_LJ_HANDLER(JsphLjF32, ffi::F32)
 JSPH_LJ_HANDLER(JsphLjF64, ffi::F64)
+
+#define JSPH_EXTRAPOLATE_HANDLER(NAME, DT)                                                 \
+  XLA_FFI_DEFINE_HANDLER_SYMBOL(NAME, ExtrapolateImpl<DT>,                                 \
+                                ffi::Ffi::Bind()                                           \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Arg<ffi::Buffer<ffi::S32>>()                          \
+                                    .Arg<ffi::Buffer<DT>>()                                \
+                                    .Ret<ffi::Buffer<DT>>()                                \
+                                    .Attr<int64_t>("dim")                                  \
+                                    .Attr<int64_t>("kernel")                               \
+                                    .Attr<double>("sigma"));
+
+JSPH_EXTRAPOLATE_HANDLER(JsphExtrapolateF32, ffi::F32)
+JSPH_EXTRAPOLATE_HANDLER(JsphExtrapolateF64, ffi::F64)
 
 // mirror_slots, for each pair once (integers only: one handler)
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JsphMirror, MirrorImpl,

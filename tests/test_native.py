@@ -280,7 +280,8 @@ def test_pipe_native_matches_jax(boundary):
 
 @pytest.mark.parametrize(
     "scene_kind, boundary, delta",
-    [("tank", "ghost", None), ("tank", "adami", 0.1), ("dam-break", "adami", None),
+    [pytest.param("tank", "ghost", None, marks=SLOW), ("tank", "adami", 0.1),
+     pytest.param("dam-break", "adami", None, marks=SLOW),
      pytest.param("dam-break", "ghost", 0.1, marks=SLOW)],
 )  # fmt: skip
 def test_water_native_matches_jax(scene_kind, boundary, delta):
@@ -312,9 +313,10 @@ def test_water_native_matches_jax(scene_kind, boundary, delta):
                                    rtol=1e-10, atol=1e-12, err_msg=k)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_water_native_gradient_is_the_jax_one():
-    """d(loss)/d(alpha, delta) through a short tank rollout with generalised walls, the
-    compiled continuity pass's VJP against XLA's path."""
+    """d(loss)/d(alpha, delta) through a short tank rollout with generalised walls: the
+    compiled continuity and extrapolation passes' VJPs against XLA's path."""
     from jsph.scenes import tank
 
     cfg = tank.Tank(n=8, settle=0.0, delta=0.1, boundary="adami")
