@@ -4,7 +4,7 @@ one after the other in one process, so that the ratio compares like with like.
 Each case runs with ``native=False`` (XLA's path) and ``native=None`` (auto: jsph's compiled
 search and sums where they build and cover the scene) and records the steady seconds per
 step, the result the scene is judged by, and the largest difference between the two
-backends' results (float64: they must agree to round-off).  Writes ``backends.{csv,md}``.
+backends' results (float64: they must agree to round-off).  Writes ``backends.csv``.
 
     python experiments/backends.py [--out results/experiments] [--only tank dam-break ...]
     python experiments/backends.py --out experiments/results   # the tracked results

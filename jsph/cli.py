@@ -696,13 +696,15 @@ def cmd_sedov(args: argparse.Namespace, cfg=None) -> int:
             h_cap=args.h_cap,
             dtype=dtype,
             **_search(args),
+            **_backend(args),
         )
     cfg.validate()
     res = _with_progress(
         args, f"sedov {cfg.dim}D", lambda bar: sedov.run(cfg, out=args.out, progress=bar)
     )
     print(
-        f"Sedov-Taylor blast, {cfg.dim}D: {res['n_particles']} particles, {res['steps']} steps; "
+        f"Sedov-Taylor blast, {cfg.dim}D ({res['backend']} backend): {res['n_particles']} "
+        f"particles, {res['steps']} steps; "
         f"compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s; leaked {res['leaked']}; "
         f"min rho {res['min_rho']:.3g}, min e {res['min_e']:.3g}"
     )
@@ -728,6 +730,7 @@ def cmd_blast_waves(args: argparse.Namespace, cfg=None) -> int:
             energy_form=args.energy_form,
             switch=args.switch,
             dtype=dtype,
+            **_backend(args),
         )
     cfg.validate()
     if not args.no_reference and args.reference is None and abs(cfg.t_end - 0.038) > 1e-12:
@@ -737,7 +740,8 @@ def cmd_blast_waves(args: argparse.Namespace, cfg=None) -> int:
         args, "blast-waves", lambda bar: bw.run(cfg, out=args.out, progress=bar, reference=ref)
     )
     print(
-        f"Woodward-Colella blast waves: {cfg.n} particles, {res['steps']} steps to "
+        f"Woodward-Colella blast waves ({res['backend']} backend): {cfg.n} particles, "
+        f"{res['steps']} steps to "
         f"t = {res['t_end']:.4g}; compile {res['compile_s']:.1f} s, run {res['wall_s']:.1f} s; "
         f"leaked {res['leaked']}; min rho {res['min_rho']:.3g}, min e {res['min_e']:.3g}, "
         f"peak rho {res['max_rho']:.3g}"
@@ -1015,6 +1019,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=float, default=1.4)
     p.add_argument("--t-end", type=float, default=0.08)
     p.add_argument("--h-cap", type=float, default=2.0, help="h_max / initial h, in [1, 2]")
+    _add_backend_option(p, "nothing in this scheme")
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_sedov)
@@ -1025,6 +1030,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--switch", action="store_true", help="Morris-Monaghan viscosity switch")
     p.add_argument("--reference", metavar="CSV", help="reference profile (default: the stored)")
     p.add_argument("--no-reference", action="store_true", help="no L1 (no reference needed)")
+    _add_backend_option(p, "the switch")
     _add_run_options(p)
     p.set_defaults(func=cmd_blast_waves)
     p = sub.add_parser("hydrostatic", help="water at rest in a tank against rho0 g (H - y)")

@@ -51,6 +51,8 @@ from . import kernels, physics
 __all__ = [
     "KERNELS",
     "available",
+    "resolve",
+    "covers",
     "why_unavailable",
     "density",
     "momentum",
@@ -139,6 +141,22 @@ def auto() -> bool:
     """Whether ``native=None`` (auto) takes the compiled passes: they are registered for
     the CPU, so only where JAX computes on the CPU, and only where they build."""
     return jax.default_backend() == "cpu" and available()
+
+
+def resolve(native: bool | None) -> bool:
+    """A configuration's ``native`` setting resolved for the compiled search: None (auto) is
+    ``auto()``, wherever the passes build and JAX computes on the CPU; True or False as
+    given."""
+    return auto() if native is None else bool(native)
+
+
+def covers(native: bool | None, scene) -> bool:
+    """A configuration's ``native`` setting resolved for the compiled pair sums of ``scene``
+    (``Scene.native``): True or False as given (True then refuses, naming them, the terms
+    they do not cover), None (auto) wherever they cover the scene and build here."""
+    if native is not None:
+        return bool(native)
+    return not scene.native_gaps() and auto()
 
 
 def why_unavailable() -> str | None:

@@ -24,7 +24,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .. import integrate, kernels
+from .. import integrate, kernels, native
 from .. import neighbours as nb
 from ..boundaries import Plane, Walls
 from ..eos import IdealGas
@@ -55,6 +55,9 @@ class BlastWaves:
     cfl: float = 0.3
     frames: int = 5
     dtype: str = "float64"
+    # jsph's compiled pair sums and grid search (jsph.native): None (auto) wherever they build
+    # and cover the scheme, True (refuses a scheme they do not cover) or False (XLA's path)
+    native: bool | None = None
 
     def validate(self) -> None:
         if self.n < 50:
@@ -119,8 +122,10 @@ def build(cfg: BlastWaves):
         cfl=cfg.cfl,
         walls=walls,
     )
+    scene = dataclasses.replace(scene, native=native.covers(cfg.native, scene))
     pad = 2 * (r_cut + skin)
-    search = nb.GridNeighbours(lo=(-pad,), hi=(1.0 + pad,), r_cutoff=r_cut, skin=skin)
+    search = nb.GridNeighbours(lo=(-pad,), hi=(1.0 + pad,), r_cutoff=r_cut, skin=skin,
+                               native=native.resolve(cfg.native))  # fmt: skip
     params = Params(alpha=jnp.asarray(cfg.alpha, dtype), beta=jnp.asarray(cfg.beta, dtype))
     return scene, particles, params, search
 
@@ -192,6 +197,7 @@ def run(cfg: BlastWaves = BlastWaves(), *, out=None, progress=None, reference=RE
         "n_particles": cfg.n,
         "steps": res.steps,
         "t_end": final["t"],
+        "backend": res.backend,
         "compile_s": res.compile_s,
         "wall_s": res.wall_s,
         "s_per_step": res.wall_s / max(res.steps, 1),

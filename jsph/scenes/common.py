@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import kernels
+from .. import native as compiled_pairs
 from .. import neighbours as nb
 from ..boundaries import FLUID, WALL, Plane, Walls, sized_for
 from ..eos import Cole
@@ -24,7 +25,6 @@ from ..state import Params, Particles
 
 __all__ = [
     "check_water_terms",
-    "compiled_backend",
     "ghost_box_search",
     "wall_lattice",
     "water_box",
@@ -42,14 +42,6 @@ def check_water_terms(cfg) -> None:
         raise ValueError(f"delta must be >= 0 (or None: off), got delta={cfg.delta}")
     if cfg.nu is not None and not cfg.nu >= 0:
         raise ValueError(f"nu must be >= 0 (or None: off), got nu={cfg.nu}")
-
-
-def compiled_backend(native: bool | None) -> bool:
-    """A configuration's ``native`` resolved: None (auto) takes jsph's compiled passes
-    wherever they build and JAX computes on the CPU (``jsph.native.auto``)."""
-    from .. import native as compiled
-
-    return compiled.auto() if native is None else bool(native)
 
 
 def ghost_box_search(extent: tuple[float, ...], h: float, kern, kind: str = "grid",
@@ -127,7 +119,7 @@ def water_box(
     kern = kernels.CubicSpline()
     h = eta * spacing
     extent = tuple(tank[: dim - 1]) + (headroom * fluid[-1],)
-    compiled = compiled_backend(native)
+    compiled = compiled_pairs.resolve(native)
     search, reach = ghost_box_search(extent, h, kern, search, compiled)
     if boundary not in WATER_WALLS:
         raise ValueError(f"boundary must be one of {WATER_WALLS}, got {boundary!r}")
@@ -181,10 +173,7 @@ def water_box(
         delta_sph=delta is not None,
         laminar=nu is not None,
     )
-    # auto: the compiled sums where they cover the terms; asked for, they refuse what not
-    scene = dataclasses.replace(
-        scene, native=compiled and (native is not None or not scene.native_gaps())
-    )
+    scene = dataclasses.replace(scene, native=compiled_pairs.covers(native, scene))
     params = Params(
         alpha=jnp.asarray(alpha, dt_),
         beta=jnp.asarray(0.0, dt_),

@@ -322,7 +322,7 @@ def build(cfg: PipeShockTube):
     )
     # the compiled search wherever it builds (auto) or asked for; the compiled sums with
     # it where they cover the scene
-    compiled = cfg.native if cfg.native is not None else native.auto()
+    compiled = native.resolve(cfg.native)
     scene = dataclasses.replace(scene, native=compiled and not scene.native_gaps())
     once = scene.native  # the compiled sums evaluate each pair once (GridNeighbours.mirror)
     pad = R + 2 * search_reach + 2 * supp

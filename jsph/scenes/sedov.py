@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from .. import exact, integrate
+from .. import exact, integrate, native
 from .. import neighbours as nb
 from ..eos import IdealGas
 from . import box
@@ -44,6 +44,9 @@ class Sedov:
     h_cap: float = 2.0
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
+    # jsph's compiled pair sums and grid search (jsph.native): None (auto) wherever they build
+    # and cover the scheme, True (refuses a scheme they do not cover) or False (XLA's path)
+    native: bool | None = None
 
     def validate(self) -> None:
         nb.check_search(self.search)
@@ -88,6 +91,7 @@ def build(cfg: Sedov):
         rho=cfg.rho,
         p=cfg.p_ambient,
         eta=cfg.eta,
+        native=native.resolve(cfg.native),  # the box's scheme: the compiled sums cover it
         dtype=dtype,
     )
     # own-pressure energy: with eq. (8) as written the cold gas beside the hot centre is
@@ -151,6 +155,7 @@ def run(cfg: Sedov = Sedov(), *, out=None, progress=None) -> dict:
         "n_particles": int(final["mobile"].sum()),
         "steps": res.steps,
         "search": res.search,
+        "backend": res.backend,
         "compile_s": res.compile_s,
         "wall_s": res.wall_s,
         "s_per_step": res.wall_s / max(res.steps, 1),

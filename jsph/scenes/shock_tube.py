@@ -16,7 +16,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .. import exact, integrate, kernels
+from .. import exact, integrate, kernels, native
 from ..boundaries import FLUID, WALL, Plane, Walls
 from ..eos import IdealGas
 from ..scene import DENSITY_FORMS, Scene
@@ -28,7 +28,6 @@ __all__ = [
     "ADAPTIVE",
     "DEFAULT",
     "PRESETS",
-    "uses_native",
     "build",
     "run",
     "PROBLEMS",
@@ -342,17 +341,6 @@ DEFAULT = ADAPTIVE.replace(layout="centred", cfl=0.5)
 PRESETS: dict[str, ShockTube] = {"default": DEFAULT, "book": BOOK, "adaptive": ADAPTIVE}
 
 
-def uses_native(native: bool | None, scene: Scene) -> bool:
-    """Whether a scene runs on the compiled pair sums: ``native`` if given (True refuses,
-    naming them, the terms they do not cover), else (None: auto) wherever they cover the
-    scene and build here."""
-    if native is not None:
-        return native
-    from .. import native as compiled
-
-    return not scene.native_gaps() and compiled.auto()
-
-
 def _side_positions(n: int, lo: float, dx: float) -> np.ndarray:
     return lo + dx * np.arange(n)
 
@@ -443,7 +431,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         # particles (default scheme, one core) 29.1 against 36-40 ms per step
         block_rows=1024,
     )
-    scene = dataclasses.replace(scene, native=uses_native(cfg.native, scene))
+    scene = dataclasses.replace(scene, native=native.covers(cfg.native, scene))
     c = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     params = Params(
         alpha=c(cfg.alpha),
