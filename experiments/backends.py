@@ -25,13 +25,13 @@ from jsph.scenes import pipe_shock_tube as pst  # noqa: E402
 from jsph.scenes import tank  # noqa: E402
 
 
-def _tank(boundary: str, native):
-    r = tank.run(tank.Tank(boundary=boundary, t_end=0.5, native=native))
+def _tank(boundary: str, native, n: int = 20):
+    r = tank.run(tank.Tank(n=n, boundary=boundary, t_end=0.5, native=native))
     return r, {"pressure error": r["pressure_error"]}
 
 
-def _dam_break(boundary: str, native):
-    r = db.run(db.DamBreak(boundary=boundary, native=native))
+def _dam_break(boundary: str, native, n: int = 20):
+    r = db.run(db.DamBreak(n=n, boundary=boundary, native=native))
     front = r["front_error"]
     return r, {f"front error {k}": v["mean_abs"] for k, v in front.items()}
 
@@ -42,11 +42,13 @@ def _pipe(boundary: str, native):
     return r, {"core L1 rho": r["l1_core"]["rho"], "core L1 p": r["l1_core"]["p"]}
 
 
-CASES = {  # name -> (run, boundary)
+CASES = {  # name -> (run, boundary[, particles across])
     "tank": (_tank, "ghost"),
     "tank-adami": (_tank, "adami"),
+    "tank-80": (_tank, "ghost", 80),
     "dam-break": (_dam_break, "adami"),
     "dam-break-ghost": (_dam_break, "ghost"),
+    "dam-break-40": (_dam_break, "adami", 40),
     "pipe-dynamic": (_pipe, "dynamic"),
     "pipe-adami": (_pipe, "adami"),
     "pipe-lj+dynamic": (_pipe, "lj+dynamic"),
@@ -54,10 +56,10 @@ CASES = {  # name -> (run, boundary)
 
 
 def measure(name: str) -> list[dict]:
-    fn, boundary = CASES[name]
+    fn, *args = CASES[name]
     rows = []
     for native in (False, None):
-        r, judged = fn(boundary, native)
+        r, judged = fn(args[0], native, *args[1:])
         rows.append({
             "case": name,
             "backend": r["backend"],

@@ -83,6 +83,7 @@ COMMANDS = {
     "experiments/results/bench/scaling.csv": f"{_BENCH} scaling",
     "experiments/results/bench/scaling.md": f"{_BENCH} scaling",
     "experiments/results/bench/bench.json": f"{_BENCH} first,throughput",
+    "experiments/results/backends.csv": _script("backends.py"),
     "experiments/results/bench_1d.csv": _script("bench_1d.py"),
     "experiments/results/bench_1d.md": _script("bench_1d.py"),
     "experiments/results/bench_pipe_ghost.json": _script(f"{_BENCH_PIPE} ghost"),

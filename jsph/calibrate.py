@@ -808,11 +808,15 @@ class WallRollout:
         return self.loss_of(self.final(log_d))
 
 
-def prepare_walls(*, n: int = 12, t_end: float = 0.2, wall_d: float = 1.0) -> WallRollout:
-    """The 2D LJ-walled box of ``scenes.box`` as a ``WallRollout`` (host: counts the steps)."""
+def prepare_walls(*, n: int = 12, t_end: float = 0.2, wall_d: float = 1.0,
+                  native: bool | None = None) -> WallRollout:  # fmt: skip
+    """The 2D LJ-walled box of ``scenes.box`` as a ``WallRollout`` (host: counts the steps).
+    ``native``: its compiled search and sums (None: wherever they build)."""
+    from . import native as compiled
     from .scenes import box
 
-    scene, p, base, search = box.build(dim=2, n=n, boundary="lj", wall_d=wall_d)
+    scene, p, base, search = box.build(dim=2, n=n, boundary="lj", wall_d=wall_d,
+                                       native=compiled.resolve(native))  # fmt: skip
     res = integrate.run(scene, p, base, t_end=t_end, search=search, keep_frames=False)
     nbrs = integrate.allocate(scene, search, p, extra=8)
     s = 1.0 / n

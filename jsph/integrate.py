@@ -385,10 +385,7 @@ def _forces_at(scene: Scene, p: Particles, params: Params, h, nbrs, xa, va, cols
         lj_rate = bd.lj_frequency(
             pairs.dx, pairs.r, physics.relative_velocity(pairs, va), wall_pair, *lj
         )
-    if scene.drive is not None:  # an imposed -grad p: G / rho_a on every particle
-        acc = acc + jnp.asarray(scene.drive, acc.dtype) / rho[:nr, None]
-    if scene.damping is not None:  # settling: -v / tau
-        acc = acc - p.v[:nr] / scene.damping
+    acc = _body_terms(scene, p, rho, acc)
     dv = _accelerations(scene, p, acc)
     c_dt = c
     if phases:  # the volume form's p_a term stiffens like a sound speed sqrt(p / rho)
@@ -417,6 +414,17 @@ def _switch_rate(p: Particles, drho_dt: Array, rho, h, c, params: Params) -> Arr
     nr = drho_dt.shape[0]
     rate = physics.switch_rate(p.av[:nr], -drho_dt / rho[:nr], h[:nr], c[:nr], params)
     return jnp.where(p.mobile, _pad(rate, p.n), 0.0)
+
+
+def _body_terms(scene: Scene, p: Particles, rho: Array, acc: Array) -> Array:
+    """The rows' ``acc`` plus the terms that need no pairs: an imposed -grad p (``drive``,
+    G / rho_a) and the settling runs' damping (-v / tau)."""
+    nr = acc.shape[0]
+    if scene.drive is not None:
+        acc = acc + jnp.asarray(scene.drive, acc.dtype) / rho[:nr, None]
+    if scene.damping is not None:
+        acc = acc - p.v[:nr] / scene.damping
+    return acc
 
 
 def _accelerations(scene: Scene, p: Particles, acc: Array) -> Array:
@@ -616,6 +624,7 @@ def _native_forces(scene: Scene, p: Particles, params: Params, h, idx, xa, va, c
         own=scene.energy_form == "own", include=include, mirror=mirror,
     )  # fmt: skip
     acc, lj_rate = _native_lj(scene, p, params, xa, va, cols, idx, acc)
+    acc = _body_terms(scene, p, rho, acc)
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
                                           acc, mu_max, params.alpha, lj_rate)  # fmt: skip
     return Forces(lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, None,
@@ -651,6 +660,7 @@ def _native_gradh_forces(scene: Scene, p: Particles, params: Params, h, idx, xa,
         dim=dim, viscous=scene.viscosity, include=include,
     )  # fmt: skip
     acc, lj_rate = _native_lj(scene, p, params, xa, va, cols, idx, acc)
+    acc = _body_terms(scene, p, rho, acc)
     lite, dv, limit, dt_rule = _row_rates(scene, p, params, idx, xa.shape[0], include, h, c,
                                           acc, mu_max, params.alpha, lj_rate)  # fmt: skip
     return Forces(lite, None, pres, rho, h, dv, dt_rule, limit, None, None, None, omega,

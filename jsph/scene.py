@@ -64,7 +64,7 @@ class Scene:
     native : evaluate the density and momentum pair sums with jsph's compiled C++ passes
         (``jsph.native``: one loop per pass, on all cores; gradients those of the JAX
         equations).  For the cubic, quintic or Wendland kernel, one phase, either density
-        (with delta-SPH's diffusion) and no term beyond viscosity, energy and gravity; walls
+        (with delta-SPH's diffusion), viscosity, energy, gravity, drive and damping; walls
         as ghosts, wall particles and LJ (``native_gaps`` names what it does not cover).
     """
 
@@ -163,7 +163,5 @@ class Scene:
             "laminar": self.laminar,
             "penalty": self.penalty,
             "surface_tension": self.surface_tension,
-            "drive": self.drive is not None,
-            "damping": self.damping is not None,
         }
         return [name for name, on in unsupported.items() if on]

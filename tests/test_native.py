@@ -286,8 +286,9 @@ def test_pipe_native_matches_jax(boundary):
 )  # fmt: skip
 def test_water_native_matches_jax(scene_kind, boundary, delta):
     """Water (continuity density, eq. 7, with delta-SPH's diffusion or without; gravity;
-    ghost or generalised walls) on the compiled search and sums equals XLA's path over a run
-    with list rebuilds: the tank shaken off its layout, the dam break's collapsing column."""
+    ghost or generalised walls; the settling damping) on the compiled search and sums equals
+    XLA's path over a run with list rebuilds: the tank shaken off its layout, the dam
+    break's collapsing column."""
     from jsph.scenes import dam_break as db
     from jsph.scenes import tank
 
@@ -301,6 +302,8 @@ def test_water_native_matches_jax(scene_kind, boundary, delta):
         assert scene.native == nat and search.native == nat
         if scene_kind == "tank":  # off the layout, so that the water moves and lists rebuild
             p = p._replace(v=jnp.where(p.mobile[:, None], jnp.sin(9.0 * p.x[:, ::-1]), 0))
+            if boundary == "ghost":  # the tank's settling run: a damping -v / tau
+                scene = dataclasses.replace(scene, damping=0.5)
         runs.append(integrate.run(scene, p, params, t_end=t_end, search=search,
                                   keep_frames=False))  # fmt: skip
     a, b = runs
