@@ -133,6 +133,10 @@ COMMANDS = {
         f"{_PIPE.replace('xla', 'native')} | tail -n 1 > "
         "experiments/results/pipe_ghost_default_native.json"
     ),
+    "experiments/results/pipe_adami_default_native.json": (
+        "jsph pipe-shock-tube --boundary adami --backstop off --json | tail -n 1 > "
+        "experiments/results/pipe_adami_default_native.json"
+    ),
     "experiments/results/pipe_ghost_scale0.2.json": (
         f"{_PIPE} --scale 0.2 | tail -n 1 > experiments/results/pipe_ghost_scale0.2.json"
     ),

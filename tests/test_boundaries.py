@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jsph import boundaries as bd
-from jsph import cli, exact, integrate
+from jsph import cli, exact, integrate, native
 from jsph.scenes import box
 from jsph.scenes import pipe_shock_tube as pst
 from jsph.scenes import shock_tube as st
@@ -301,10 +301,12 @@ def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
 @pytest.mark.slow
 def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
     # XLA's search: its lists at capacity x1 overflow in this run, by t = 0.01 (the compiled
-    # search's, which auto would pick, did not by t = 0.03: measured, 0 reallocations)
+    # search's, which auto would pick, did not by t = 0.03: measured, 0 reallocations); the
+    # compiled sums over its lists, which is faster and reallocates the same way
     cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.01,
                             native=False)  # fmt: skip
     scene, p, params, search = pst.build(cfg)
+    scene = dataclasses.replace(scene, native=native.auto())
     tight = dataclasses.replace(search, capacity_multiplier=1.0)
     roomy = dataclasses.replace(search, capacity_multiplier=2.0)
     a = integrate.run(scene, p, params, t_end=cfg.t_end, search=tight, keep_frames=False)

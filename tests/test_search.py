@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jsph import boundaries as bd
-from jsph import cli, integrate
+from jsph import cli, integrate, native
 from jsph import neighbours as nb
 from jsph.scenes import box, pipe_shock_tube, tank
 
@@ -122,6 +122,7 @@ def test_cli_search_jax_md_reports_it_and_matches_the_grid(capsys):
         argv = ["hydrostatic", "--n", "8", "--t-end", "0.05", "--settle", "0"]
         assert cli.main([*argv, "--search", kind, "--json", "--quiet"]) == 0
         out[kind] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert out["jax-md"]["search"] == "jax-md" and out["grid"]["search"] == "grid"
+    grid = "grid (compiled)" if native.auto() else "grid"  # auto: the compiled grid search
+    assert out["jax-md"]["search"] == "jax-md" and out["grid"]["search"] == grid
     assert out["jax-md"]["steps"] == out["grid"]["steps"]
     assert abs(out["jax-md"]["pressure_error"] - out["grid"]["pressure_error"]) < 1e-10
