@@ -45,8 +45,9 @@ def build(
     h (room for h to grow where walls leave the density deficient).  It sets the cell size,
     and with it the cost of a list rebuild (about its cube).  ``pair_once``: with ghost walls,
     evaluate each pair once (``integrate.pair_once``) instead of from both sides.
-    ``native``: the compiled pair sums and neighbour search (``jsph.native``; ghost walls
-    only); with ``pair_once`` these evaluate each pair once too (``GridNeighbours(mirror=)``).
+    ``native``: the compiled pair sums and neighbour search (``jsph.native``; every wall
+    treatment); with ``pair_once`` these evaluate each pair once too
+    (``GridNeighbours(mirror=)``).
     ``skin`` (in units of h): 0.5 by default, 0.3 with ``native``, whose rebuild is 15x
     cheaper.  Measured on the 3D box of 97 336 particles, float32, one core, native (both
     sides of each pair): skin 0.5 h, 0.261 s/step (98.6 pairs a row, a rebuild every 30
