@@ -150,7 +150,8 @@ SLOW = pytest.mark.slow
 
 @pytest.mark.parametrize("cfg", [st.DEFAULT, pytest.param(st.BOOK, marks=SLOW),
                                  pytest.param(st.DEFAULT.replace(energy_form="own"), marks=SLOW),
-                                 st.DEFAULT.replace(density="continuity"),
+                                 pytest.param(st.DEFAULT.replace(density="continuity"),
+                                              marks=SLOW),
                                  pytest.param(st.problem("wall", wall="lj"), marks=SLOW),
                                  pytest.param(st.problem("wall", wall="adami"), marks=SLOW)],
                          ids=["default", "book", "own-energy", "continuity", "lj-wall",

@@ -43,7 +43,9 @@ def _lists(scene, search, p):
 @pytest.mark.parametrize(
     "make",
     [
-        pytest.param(lambda: box.build(dim=2, n=12, boundary="ghost"), id="box-2d-ghost"),
+        pytest.param(  # the ghost images' lists: the tank's run them in the fast suite
+            lambda: box.build(dim=2, n=12, boundary="ghost"), id="box-2d-ghost", marks=SLOW
+        ),
         pytest.param(lambda: box.build(dim=2, n=12, boundary="lj+dynamic"), id="box-2d-walls"),
         pytest.param(
             lambda: box.build(dim=3, n=6, boundary="ghost"), id="box-3d-ghost", marks=SLOW
