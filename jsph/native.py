@@ -479,9 +479,10 @@ def _lj_ref(dim, n1, n2, x, v, wall, idx, coef):
     probe = physics.Pairs(idx, None, None, None, None, None, None, None)
     dx = physics.rows(x, probe)[:, None, :] - physics.gather(x, idx)
     listed = idx < x.shape[0]
-    r = jnp.sqrt(jnp.where(listed, jnp.sum(dx * dx, axis=-1), 1.0))
-    if dim == 1:
+    if dim == 1:  # as physics.geometry: |x_ab| without a square root, 1 on empty slots
         r = jnp.where(listed, jnp.abs(dx[..., 0]), 1.0)
+    else:
+        r = jnp.sqrt(jnp.where(listed, jnp.sum(dx * dx, axis=-1), 1.0))
     wall_pair = listed & physics.gather(wall > 0, idx)
     dv = physics.rows(v, probe)[:, None, :] - physics.gather(v, idx)
     d, r0 = coef[0], coef[1]

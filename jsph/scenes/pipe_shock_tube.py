@@ -77,8 +77,8 @@ class PipeShockTube:
     skin : neighbour-list skin in units of the largest h.
     native : jsph's compiled neighbour search (``GridNeighbours(native=True)``: the same
         lists, a rebuild about 15x faster) and compiled pair sums (``Scene.native``: every
-        wall model's terms, LJ's eq. 12 included; the generalised walls' extrapolation
-        stays XLA's).  None (the default): both wherever they build here (a C++ compiler
+        wall model's terms, LJ's eq. 12 and the generalised walls' extrapolation
+        included).  None (the default): both wherever they build here (a C++ compiler
         present), XLA's otherwise.
     """
 
