@@ -8,7 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-__all__ = ["Particles", "Params"]
+__all__ = ["Particles", "Params", "FIELDS"]
+
+# the fields a 1D gas profile is measured by, against an exact solution or a reference:
+# density, velocity, pressure, specific internal energy
+FIELDS = ("rho", "v", "p", "e")
 
 
 class Particles(NamedTuple):

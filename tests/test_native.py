@@ -225,6 +225,17 @@ def test_native_refuses_what_it_does_not_cover(changes, named):
     assert named in str(err.value)
 
 
+def test_pipe_asked_for_compiled_sums_refuses_what_they_do_not_cover():
+    """native=True is a request: the pipe with a kernel the compiled sums lack refuses it by
+    name instead of running XLA's sums; auto (None) takes XLA's sums for it."""
+    from jsph.scenes import pipe_shock_tube as pst
+
+    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), kernel="gaussian")
+    with pytest.raises(ValueError, match="native=True does not cover kernel 'gaussian'"):
+        pst.build(cfg.replace(native=True))
+    assert not pst.build(cfg)[0].native
+
+
 def test_auto_backend_takes_the_compiled_sums_where_they_cover_and_build(monkeypatch):
     """native=None (every preset's): compiled where they cover the scheme, XLA's path for a
     scheme they do not cover, and XLA's path everywhere when they cannot be built."""

@@ -29,8 +29,7 @@ from .. import neighbours as nb
 from ..boundaries import Plane, Walls
 from ..eos import IdealGas
 from ..scene import Scene
-from ..state import Params, Particles
-from .shock_tube import FIELDS
+from ..state import FIELDS, Params, Particles
 
 __all__ = ["BlastWaves", "build", "run", "l1_errors", "read_reference", "write_reference"]
 

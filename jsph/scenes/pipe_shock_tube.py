@@ -320,10 +320,10 @@ def build(cfg: PipeShockTube):
         cfl=cfg.cfl,
         walls=walls,
     )
-    # the compiled search wherever it builds (auto) or asked for; the compiled sums with
-    # it where they cover the scene
+    # the compiled search wherever it builds (auto) or asked for; the compiled sums with it
+    # where they cover the scene (auto), or asked for: then what they lack is refused by name
     compiled = native.resolve(cfg.native)
-    scene = dataclasses.replace(scene, native=compiled and not scene.native_gaps())
+    scene = dataclasses.replace(scene, native=native.covers(cfg.native, scene))
     once = scene.native  # the compiled sums evaluate each pair once (GridNeighbours.mirror)
     pad = R + 2 * search_reach + 2 * supp
     zpad = L + max(cap_l, cap_r) + 2 * search_reach

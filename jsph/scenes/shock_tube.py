@@ -20,7 +20,7 @@ from .. import exact, integrate, kernels, native
 from ..boundaries import FLUID, WALL, Plane, Walls
 from ..eos import IdealGas
 from ..scene import DENSITY_FORMS, Scene
-from ..state import Params, Particles
+from ..state import FIELDS, Params, Particles
 
 __all__ = [
     "ShockTube",
@@ -40,7 +40,6 @@ __all__ = [
     "FIELDS",
 ]
 
-FIELDS = ("rho", "v", "p", "e")
 ENDS = ("free", "fixed")
 LAYOUTS = ("book", "centred")
 ENERGY_FORMS = ("symmetric", "own")
