@@ -125,10 +125,14 @@ class Rollout:
         w_a = sigmoid((x_a - A)/d) sigmoid((B - x_a)/d), d = ``smooth_width``, so that
         particles entering or leaving the window change L smoothly.
         """
+        return self.loss_and_carry(params)[0]
+
+    def loss_and_carry(self, params: Params) -> tuple[jax.Array, integrate.Carry]:
+        """``loss`` and the final carry it was measured on (one compile serves both)."""
         p, c = self.final(params)
         # never a silently wrong number: NaN when the list overflowed, a field went
         # non-finite or the scan ran out of steps before t_end
-        return jnp.where(self.valid(c), self._loss_of(p), jnp.nan)
+        return jnp.where(self.valid(c), self._loss_of(p), jnp.nan), c
 
     def _loss_of(self, p) -> jax.Array:
         x = p.x[:, 0]
@@ -285,7 +289,8 @@ def fit(
     ``learning_rate``.  ``tol`` > 0 stops early once an iteration lowers the loss by less
     than ``tol`` times the loss.  Returns ``params`` (the final values), ``loss``,
     ``history`` (loss and parameters per iteration), ``grad_norm`` (|d loss / d theta| at
-    the end) and ``iterations`` (those taken).
+    the end), ``grad_start`` (d loss / d parameter at the start, in the order of ``start``;
+    None without iterations) and ``iterations`` (those taken).
     """
     start = dict(start) if start is not None else {"alpha": alpha, "beta": beta}
     for name, val in start.items():
@@ -306,10 +311,13 @@ def fit(
     # optax's L-BFGS starts with weakly typed scalars that its first update makes strong:
     # without this, the jitted step would compile twice (38 s each for the book's tube)
     state = jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.result_type(x)), opt.init(theta))
-    history = []
+    history, grad_start = [], None
     for it in range(iterations):
         now = values(theta)
         new_theta, state, loss, g = step(theta, state)
+        if it == 0:  # d loss / d p = (d loss / d theta) / (d p / d theta), p = scale softplus
+            dp = np.array([scale.get(n, 1.0) for n in names]) * np.asarray(jax.nn.sigmoid(theta))
+            grad_start = (np.asarray(g) / dp).tolist()
         history.append(
             {"iteration": it, "loss": float(loss), **now, "grad_norm": float(jnp.linalg.norm(g))}
         )
@@ -342,6 +350,7 @@ def fit(
         "loss": float(final_loss),
         "history": history,
         "grad_norm": float(jnp.linalg.norm(g)),
+        "grad_start": grad_start,
         "iterations": len(history) - 1,
     }
 
@@ -393,8 +402,25 @@ def _central_difference(fj, ab: jax.Array, eps: float) -> np.ndarray:
     return np.asarray(fd)
 
 
+@functools.lru_cache(maxsize=8)
+def _loss_fns(rollout: Rollout, names: tuple):
+    """Over the values of ``names``: the loss with its final carry, and the loss's value
+    and gradient, each jitted; one pair per rollout and names, so that the gradient checks
+    and the FD error curve of one rollout compile each once."""
+    base = rollout.base
+
+    def loss_and_carry(ab):
+        return rollout.loss_and_carry(base._replace(**{n: ab[k] for k, n in enumerate(names)}))
+
+    return jax.jit(loss_and_carry), jax.jit(jax.value_and_grad(_loss_of_ab(rollout, names)))
+
+
 def grad_check(
-    rollout: Rollout, points: list[tuple[float, ...]], eps: float = 1e-6, names=NAMES
+    rollout: Rollout,
+    points: list[tuple[float, ...]],
+    eps: float = 1e-6,
+    names=NAMES,
+    grads: list | None = None,
 ) -> dict:
     """Autodiff gradient of the loss w.r.t. ``names`` (alpha, beta) against central
     differences, at each point (a tuple of values in the order of ``names``).
@@ -402,19 +428,24 @@ def grad_check(
     The FD step is relative: d_k = eps * max(|p_k|, 1).  Returns ``max_rel_err`` over all
     points (max |AD - FD| over components, relative to |FD| at that point), ``eps`` and the
     per-point values.  Each point's rollout is checked first (finite, reached t_end, no
-    overflow, e >= 0): the gradient of a blown-up run means nothing.
+    overflow, e >= 0): the gradient of a blown-up run means nothing.  ``grads``: the AD
+    gradients at the points where they were already taken (``fit``'s ``grad_start``, the
+    gradient its optimiser stepped with), checked as they are instead of compiling the
+    gradient again.
     """
-    f = _loss_of_ab(rollout, names)
-    vg, fj = jax.jit(jax.value_and_grad(f)), jax.jit(f)
-    base = rollout.base
-    final = jax.jit(
-        lambda ab: rollout.final_carry(base._replace(**{n: ab[k] for k, n in enumerate(names)}))
-    )
+    names = tuple(names)
+    loss_and_carry, vg = _loss_fns(rollout, names)
+
+    def fj(ab):
+        return loss_and_carry(ab)[0]
+
+    if grads is not None and len(grads) != len(points):
+        raise ValueError(f"{len(grads)} gradients for {len(points)} points")
     rows, worst = [], 0.0
-    for point in points:
+    for k, point in enumerate(points):
         ab = jnp.array(point, dtype=rollout.particles.x.dtype)
-        check(rollout, final(ab))
-        g = np.asarray(vg(ab)[1])
+        check(rollout, loss_and_carry(ab)[1])
+        g = np.asarray(vg(ab)[1] if grads is None else grads[k], dtype=float)
         fd = _central_difference(fj, ab, eps)
         rel = float(np.max(np.abs(g - fd)) / max(np.linalg.norm(fd), 1e-300))
         worst = max(worst, rel)
@@ -427,13 +458,12 @@ def grad_check(
 
 def fd_error_curve(rollout: Rollout, point: tuple[float, float], eps_list) -> list[dict]:
     """max |FD - AD| / |AD| against the FD step, to show where central differences settle."""
-    f = _loss_of_ab(rollout)
+    loss_and_carry, vg = _loss_fns(rollout, NAMES)
     ab = jnp.array(point, dtype=rollout.particles.x.dtype)
-    g = np.asarray(jax.jit(jax.grad(f))(ab))
-    fj = jax.jit(f)
+    g = np.asarray(vg(ab)[1])
     out = []
     for eps in eps_list:
-        fd = _central_difference(fj, ab, eps)
+        fd = _central_difference(lambda x: loss_and_carry(x)[0], ab, eps)
         out.append({"eps": eps, "rel_err": float(np.max(np.abs(g - fd)) / np.linalg.norm(g))})
     return out
 
@@ -698,6 +728,7 @@ def calibrate_wall(
                 "grad_norm_final": res["grad_norm"],
                 "iterations": res["iterations"],
                 "history": res["history"],
+                "grad_start": res["grad_start"],
             }
         )
     ds = [r["params_final"]["wall_d"] for r in rows]
@@ -714,8 +745,10 @@ def calibrate_wall(
             "scan_steps": rollout.n_steps,
         },
         "fitted": list(names),
-        **{k: rows[0][k] for k in rows[0] if k != "history"},
-        "starts": [{k: v for k, v in r.items() if k != "history"} for r in rows],
+        **{k: rows[0][k] for k in rows[0] if k not in ("history", "grad_start")},
+        "starts": [
+            {k: v for k, v in r.items() if k not in ("history", "grad_start")} for r in rows
+        ],
         "same_minimum": bool(spread <= agree),
         "d_spread": spread,
         "max_iterations": iterations,
@@ -734,8 +767,12 @@ def calibrate_wall(
         summary["scan"] = {"wall_d": ds.tolist(), "loss": losses.tolist()}
         summary["scan_minima"] = inner
     if check:
+        # AD: the gradient each fit took its first step with; FD: central differences
         points = [tuple(r["params_initial"][n] for n in names) for r in rows]
-        summary["grad_check"] = grad_check(rollout, points, eps=eps, names=names)
+        grads = [r["grad_start"] for r in rows]
+        if any(g is None for g in grads):  # no iterations: take the gradient here
+            grads = None
+        summary["grad_check"] = grad_check(rollout, points, eps=eps, names=names, grads=grads)
     summary["wall_s"] = time.perf_counter() - t0
     if out is not None:
         import json

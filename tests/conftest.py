@@ -1,18 +1,48 @@
 import os
+import shutil
+import tempfile
 
 import jax
 import pytest
 
-# the CLI keeps compiled code in a disk cache; the tests' CLI runs compile afresh
-# (test_cli checks the cache on its own folder).  A session-wide shared cache was measured
-# and bought nothing: test_native + test_blocked, one core, 1016 s with it, 1020 s without.
-os.environ.setdefault("JSPH_CACHE", "off")
-
 jax.config.update("jax_enable_x64", True)
+
+# One disk cache of compiled executables for the whole test run, fresh at its start and
+# removed at its end, shared by both workers, the CLI runs in subprocesses and the
+# notebooks' kernels: a program that several tests compile (the same scene at the same
+# size) is compiled once.  test_cli checks the CLI's own cache on a folder of its own.
+_CACHE_VAR = "JSPH_TEST_XLA_CACHE"
+
+
+def _use_shared_cache(path: str) -> None:
+    os.environ.update(
+        JSPH_CACHE="on",  # the CLI (cli.enable_compilation_cache)
+        JSPH_CACHE_DIR=path,
+        JAX_COMPILATION_CACHE_DIR=path,  # the notebooks' kernels
+        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
+        JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="-1",
+    )
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 
 def pytest_addoption(parser):
     parser.addoption("--slow", action="store_true", help="also run tests marked slow")
+
+
+def pytest_configure(config):
+    # the first process (xdist's controller, or the only one) makes the folder before the
+    # workers start; they inherit its name through the environment
+    if _CACHE_VAR not in os.environ:
+        os.environ[_CACHE_VAR] = tempfile.mkdtemp(prefix="jsph-test-xla-")
+        config._jsph_cache_owner = True
+    _use_shared_cache(os.environ[_CACHE_VAR])
+
+
+def pytest_unconfigure(config):
+    if getattr(config, "_jsph_cache_owner", False):
+        shutil.rmtree(os.environ.pop(_CACHE_VAR), ignore_errors=True)
 
 
 # The test files that take longest with --slow, longest first (CI's --durations, summed

@@ -63,6 +63,20 @@ def test_lbfgs_fit_reports_the_loss_at_its_final_parameters(book):
     assert res["loss"] < res["history"][0]["loss"] and res["grad_norm"] > 0
 
 
+@pytest.mark.slow
+def test_the_fits_first_gradient_is_the_gradient_at_its_start(book):
+    """``fit``'s ``grad_start`` (d loss / d parameter, through the softplus) is the gradient
+    of the loss at the start, so the wall calibration checks it against central differences
+    instead of compiling the gradient a second time (both compiles are this file's)."""
+    res = cal.fit(book, alpha=0.6, beta=1.4, iterations=1)
+    g = cal.grad_check(book, [(0.6, 1.4)], eps=1e-6)["points"][0]
+    np.testing.assert_allclose(res["grad_start"], g["grad"], rtol=1e-9)
+    given = cal.grad_check(book, [(0.6, 1.4)], eps=1e-6, grads=[res["grad_start"]])
+    assert given["max_rel_err"] <= 1e-5
+    with pytest.raises(ValueError, match="1 gradients for 2 points"):
+        cal.grad_check(book, [(0.6, 1.4), (1.0, 1.0)], grads=[res["grad_start"]])
+
+
 def test_softplus_round_trip():
     th = cal.from_params(0.37, 2.5)
     p = cal.to_params(th, st.build(st.BOOK)[2])
