@@ -2,8 +2,16 @@ import os
 import shutil
 import tempfile
 
-import jax
-import pytest
+# The tests compile with LLVM's optimisation off: the same XLA programs, compiled two to
+# three times faster and run slower, and most tests here are compile-bound (measured: the
+# CI suite 25 min 34 s -> 21 min 59 s, the per-test sum -16 %).  Users' runs are optimised;
+# XLA_FLAGS=--xla_backend_optimization_level=2 ./run.sh test --slow tests those programs.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
+    os.environ["XLA_FLAGS"] = flags.strip()
+
+import jax  # noqa: E402  (XLA_FLAGS is read when the backend starts, after the import)
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -46,14 +54,14 @@ def pytest_unconfigure(config):
 
 
 # The test files that take longest with --slow, longest first (CI's --durations, summed
-# per file, 2026-12-18).  Two workers take whole files (run.sh: --dist loadfile, without
+# per file, 2026-12-20).  Two workers take whole files (run.sh: --dist loadfile, without
 # xdist's reordering by test count), so handing out the long ones first keeps one worker
 # from running the last long file alone.
 LONGEST_FIRST = (
-    "test_notebooks.py", "test_calibrate.py", "test_boundaries.py", "test_native.py",
-    "test_water.py", "test_blocked.py", "test_two_phase.py", "test_blasts.py",
-    "test_failures.py", "test_cli.py", "test_search.py", "test_channel.py",
-    "test_shock_tube.py", "test_bench.py", "test_paraview.py", "test_neighbours.py",
+    "test_native.py", "test_boundaries.py", "test_notebooks.py", "test_calibrate.py",
+    "test_blocked.py", "test_search.py", "test_two_phase.py", "test_failures.py",
+    "test_water.py", "test_shock_tube.py", "test_channel.py", "test_cli.py",
+    "test_neighbours.py", "test_blasts.py", "test_bench.py", "test_paraview.py",
 )  # fmt: skip
 
 
