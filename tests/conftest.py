@@ -53,15 +53,16 @@ def pytest_unconfigure(config):
         shutil.rmtree(os.environ.pop(_CACHE_VAR), ignore_errors=True)
 
 
-# The test files that take longest with --slow, longest first (CI's --durations, summed
-# per file, 2026-12-20).  Two workers take whole files (run.sh: --dist loadfile, without
-# xdist's reordering by test count), so handing out the long ones first keeps one worker
-# from running the last long file alone.
+# The test files in the order the two workers take them (run.sh: --dist loadfile, whole
+# files, without xdist's reordering by test count): the long ones first, so that no worker
+# runs the last long file alone.  Longest first by CI's --durations of 2026-12-18: the suite
+# (fresh .venv, this machine) took 21 min 59 s in this order and 23 min 24 s longest first by
+# the sums of 2026-12-20 (native, boundaries, notebooks, calibrate, ...).
 LONGEST_FIRST = (
-    "test_native.py", "test_boundaries.py", "test_notebooks.py", "test_calibrate.py",
-    "test_blocked.py", "test_search.py", "test_two_phase.py", "test_failures.py",
-    "test_water.py", "test_shock_tube.py", "test_channel.py", "test_cli.py",
-    "test_neighbours.py", "test_blasts.py", "test_bench.py", "test_paraview.py",
+    "test_notebooks.py", "test_calibrate.py", "test_boundaries.py", "test_native.py",
+    "test_water.py", "test_blocked.py", "test_two_phase.py", "test_blasts.py",
+    "test_failures.py", "test_cli.py", "test_search.py", "test_channel.py",
+    "test_shock_tube.py", "test_bench.py", "test_paraview.py", "test_neighbours.py",
 )  # fmt: skip
 
 
