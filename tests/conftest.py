@@ -3,9 +3,10 @@ import shutil
 import tempfile
 
 # The tests compile with LLVM's optimisation off: the same XLA programs, compiled two to
-# three times faster and run slower, and most tests here are compile-bound (measured: the
-# CI suite 25 min 34 s -> 21 min 59 s, the per-test sum -16 %).  Users' runs are optimised;
-# XLA_FLAGS=--xla_backend_optimization_level=2 ./run.sh test --slow tests those programs.
+# three times faster and run slower, and most tests here are compile-bound (measured back
+# to back: the CI suite 25 min 34 s -> 21 min 59 s, the per-test sum -16 %).  Users' runs
+# are optimised; XLA_FLAGS=--xla_backend_optimization_level=2 ./run.sh test --slow tests
+# those programs.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     flags = os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
     os.environ["XLA_FLAGS"] = flags.strip()
@@ -23,16 +24,21 @@ _CACHE_VAR = "JSPH_TEST_XLA_CACHE"
 
 
 def _use_shared_cache(path: str) -> None:
+    from jsph import cli
+
+    # the CLI's own cache settings, here and in its subprocesses
+    os.environ.update(JSPH_CACHE="on", JSPH_CACHE_DIR=path)
+    cli.enable_compilation_cache()
+    # the same through JAX's environment for the notebooks' kernels, which are not the CLI
     os.environ.update(
-        JSPH_CACHE="on",  # the CLI (cli.enable_compilation_cache)
-        JSPH_CACHE_DIR=path,
-        JAX_COMPILATION_CACHE_DIR=path,  # the notebooks' kernels
-        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
-        JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="-1",
+        JAX_COMPILATION_CACHE_DIR=path,
+        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=str(
+            jax.config.jax_persistent_cache_min_compile_time_secs
+        ),
+        JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES=str(
+            jax.config.jax_persistent_cache_min_entry_size_bytes
+        ),
     )
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 
 def pytest_addoption(parser):
@@ -55,9 +61,9 @@ def pytest_unconfigure(config):
 
 # The test files in the order the two workers take them (run.sh: --dist loadfile, whole
 # files, without xdist's reordering by test count): the long ones first, so that no worker
-# runs the last long file alone.  Longest first by CI's --durations of 2026-12-18: the suite
-# (fresh .venv, this machine) took 21 min 59 s in this order and 23 min 24 s longest first by
-# the sums of 2026-12-20 (native, boundaries, notebooks, calibrate, ...).
+# runs the last long file alone.  Longest first by CI's --durations of 2026-12-18; longest
+# first by the sums of 2026-12-20 (native, boundaries, notebooks, calibrate, ...) measured no
+# better in a fresh clone (pytest 23 min 24 s against 23 min 21 s in this order).
 LONGEST_FIRST = (
     "test_notebooks.py", "test_calibrate.py", "test_boundaries.py", "test_native.py",
     "test_water.py", "test_blocked.py", "test_two_phase.py", "test_blasts.py",
