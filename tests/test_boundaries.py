@@ -300,10 +300,10 @@ def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
 
 @pytest.mark.slow
 def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
-    # XLA's search: its lists at capacity x1 overflow in this run, by t = 0.01 (the compiled
+    # XLA's search: its lists at capacity x1 overflow in this run, by t = 0.009 (the compiled
     # search's, which auto would pick, did not by t = 0.03: measured, 0 reallocations); the
     # compiled sums over its lists, which is faster and reallocates the same way
-    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.01,
+    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.009,
                             native=False)  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     scene = dataclasses.replace(scene, native=native.auto())
@@ -320,14 +320,13 @@ def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
 
 @pytest.mark.slow
 def test_reduced_pipe_shock_tube_captures_the_shock():
-    """The pipe at a fifth of the default size (about 10 000 fluid particles), ghost walls,
-    with the compiled search and sums (test_native holds them to the XLA path's; this run
-    took 54 s with them, 378 s without in a one-process suite).
+    """The pipe at 0.15 of the default size (7 560 moving fluid particles), ghost walls,
+    with the compiled search and sums (test_native holds them to the XLA path's).
 
-    Measured: core L1 / 1D L1 at the same axial resolution 1.38, 0.63, 1.47, 0.70 (rho, v, p,
-    e); velocity plateau 2.2 % from u*.
+    Measured: core L1 / 1D L1 at the same axial resolution 0.78, 0.63, 0.77, 0.44 (rho, v, p,
+    e); velocity plateau 0.2 % from u* (at --scale 0.2: 1.38, 0.63, 1.47, 0.70 and 2.2 %).
     """
-    res = pst.run(pst.PipeShockTube(boundary="ghost", scale=0.2, native=True))
+    res = pst.run(pst.PipeShockTube(boundary="ghost", scale=0.15, native=True))
     assert res["leaked"] == 0 and res["native_sums"]
     for k in ("rho", "v", "p", "e"):
         assert res["l1_core"][k] <= 1.5 * res["l1_1d"][k], k

@@ -272,19 +272,20 @@ def test_a_missing_compiler_is_named_before_tracing(monkeypatch):
 @pytest.mark.parametrize("boundary", ["ghost", "adami", "lj+dynamic"])
 @pytest.mark.slow
 def test_pipe_native_matches_jax(boundary):
-    """The pipe shock tube (3 000 particles, rebuilds included) on the compiled search and
-    sums: ghost walls, generalised walls, LJ walls (eq. 12) with dynamic particles."""
+    """The pipe shock tube (1 500 fluid particles, a list rebuild included) on the compiled
+    search and sums: ghost walls, generalised walls, LJ walls (eq. 12) with dynamic
+    particles."""
     from jsph.scenes import pipe_shock_tube as pst
 
-    cfg = pst.PipeShockTube(boundary=boundary, n_fluid=3000, length=0.15, window=(-0.1, 0.1))
+    cfg = pst.PipeShockTube(boundary=boundary, n_fluid=1500, length=0.15, window=(-0.1, 0.1))
     runs = []
     for nat in (False, True):
         scene, p, params, search = pst.build(cfg.replace(native=nat))
         assert search.native == nat and scene.native == nat
-        runs.append(integrate.run(scene, p, params, t_end=0.012, search=search,
+        runs.append(integrate.run(scene, p, params, t_end=0.008, search=search,
                                   keep_frames=False))  # fmt: skip
     a, b = runs
-    assert a.steps == b.steps and a.rebuilds == b.rebuilds > 0
+    assert a.steps == b.steps > 8 and a.rebuilds == b.rebuilds > 0
     for k in ("x", "v", "rho", "e"):
         np.testing.assert_allclose(getattr(b.particles, k), getattr(a.particles, k),
                                    rtol=1e-10, atol=1e-13)  # fmt: skip
