@@ -178,19 +178,19 @@ def test_float32_native_matches_jax():
 
 @pytest.mark.slow
 def test_gradient_through_a_native_rollout_is_the_jax_one():
-    """jax.grad of the L1 loss through a rollout: the compiled forward passes take the
-    gradients of the JAX equations, so both paths give the same d loss / d (alpha, beta)."""
+    """The gradient of the L1 loss through the book's rollout: the compiled forward passes
+    take the gradients of the JAX equations, so both paths give the same d loss / d (alpha,
+    beta).  (The gradient program of the gradient checks: on XLA's path it is
+    test_calibrate's, compiled once for both.)"""
     from jsph import calibrate as cal
 
-    cfg = st.BOOK.replace(t_end=0.05)
     grads = []
     for nat in (False, True):
-        r = cal.prepare(cfg.replace(native=nat))
-        grads.append(jax.jit(jax.grad(r.loss))(r.base))
-    for f in ("alpha", "beta"):
-        a, b = float(getattr(grads[0], f)), float(getattr(grads[1], f))
-        assert np.isfinite(a) and abs(a) > 0
-        assert b == pytest.approx(a, rel=1e-9)
+        r = cal.prepare(st.BOOK.replace(native=nat))
+        _, value_and_grad = cal._loss_fns(r, cal.NAMES)
+        grads.append(np.asarray(value_and_grad(jnp.asarray([1.0, 1.0]))[1]))
+    assert np.all(np.isfinite(grads[0])) and np.all(np.abs(grads[0]) > 0)
+    np.testing.assert_allclose(grads[1], grads[0], rtol=1e-9)
 
 
 @pytest.mark.parametrize("dim, side", [(2, 12), (3, 6)])
