@@ -61,10 +61,13 @@ def pytest_unconfigure(config):
 
 # The test files in the order the two workers take them (run.sh: --dist loadfile, whole
 # files, without xdist's reordering by test count): the long ones first, so that no worker
-# runs the last long file alone; test_calibrate after the notebooks, whose kernels compile
-# its rollouts and wall fits first (at the same time, both workers would compile them).
+# runs the last long file alone.  Longest first by CI's --durations of 2026-12-18; longest
+# first by the sums of 2026-12-20 (native, boundaries, notebooks, calibrate, ...) measured no
+# better in a fresh clone (pytest 23 min 24 s against 23 min 21 s in this order), nor did
+# test_calibrate after the notebooks so as to share their compiles (21 min 47 s against
+# 21 min 18 s: the notebooks then ran beside the pipe runs and took as much longer).
 LONGEST_FIRST = (
-    "test_notebooks.py", "test_boundaries.py", "test_calibrate.py", "test_native.py",
+    "test_notebooks.py", "test_calibrate.py", "test_boundaries.py", "test_native.py",
     "test_water.py", "test_blocked.py", "test_two_phase.py", "test_blasts.py",
     "test_failures.py", "test_cli.py", "test_search.py", "test_channel.py",
     "test_shock_tube.py", "test_bench.py", "test_paraview.py", "test_neighbours.py",

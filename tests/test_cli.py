@@ -1,3 +1,5 @@
+import contextlib
+import io as text_io
 import json
 import os
 import subprocess
@@ -9,10 +11,19 @@ import pytest
 from jsph import cli, io
 
 
-def run_cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "jsph", *args], capture_output=True, text=True, timeout=600
-    )
+def run_cli(*args) -> subprocess.CompletedProcess:
+    """``jsph ARGS`` run in this process: its exit code (argparse's refusals included),
+    stdout and stderr, as a subprocess gives them, without a subprocess's 2.5 s of imports
+    and with the programs this process compiled before.  An exception the CLI does not turn
+    into a one-line error raises here, failing the test.  ``python -m jsph`` itself is run
+    as a subprocess by the cache test below and test_calibrate's CLI runs."""
+    out, err = text_io.StringIO(), text_io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main(list(args))
+        except SystemExit as stop:  # argparse: 2 on a refused option, 0 after --help
+            code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+    return subprocess.CompletedProcess(["jsph", *args], code, out.getvalue(), err.getvalue())
 
 
 def test_shock_tube_json_and_outputs(tmp_path):
