@@ -180,8 +180,8 @@ def test_float32_native_matches_jax():
 def test_gradient_through_a_native_rollout_is_the_jax_one():
     """The gradient of the L1 loss through the book's rollout: the compiled forward passes
     take the gradients of the JAX equations, so both paths give the same d loss / d (alpha,
-    beta).  (The gradient program of the gradient checks: on XLA's path it is
-    test_calibrate's, compiled once for both.)"""
+    beta).  (On XLA's path the gradient program is the gradient checks' on the book's
+    rollout, the one test_calibrate compiles: the shared disk cache can serve it.)"""
     from jsph import calibrate as cal
 
     grads = []
