@@ -9,7 +9,6 @@ progress, so the host syncs once per chunk, never once per step.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -74,7 +73,7 @@ class Carry(NamedTuple):
     bad_field: Array  # index into CHECKED of the first non-finite field
     bad_particle: Array  # a particle where it is non-finite
     bad_t: Array  # the time at the start of that step
-    courant_max: Array  # largest dt / (Courant-1 limit) of a step taken
+    courant_max: Array  # largest dt / (Courant-1 limit), at t = 0 and after each step
     dt_min: Array  # smallest dt taken
     crossed: Array  # [N] bool, sticky: the particle has been beyond a wall surface at a
     # step's end, after the backstop (reflecting walls) acted: a leak
@@ -860,11 +859,12 @@ def _blocked_sum(f: Forces, g: Array, v: Array) -> Array:
 
 
 def evaluate(scene: Scene, search, p: Particles, nbrs, params: Params):
-    """All rates at the state ``p``: particles with rho, h, dv, de, drho set, the list, dt."""
+    """All rates at the state ``p``: particles with rho, h, dv, de, drho set, the list, the
+    next dt and the stability limit (Courant number 1) at ``p``."""
     f, nbrs = forces(scene, search, p, nbrs, params)
     de, drho = heating(scene, f, _with_walls(p, f), p.v, params)
     q = _with_walls(p._replace(rho=f.rho, h=f.h, dv=f.dv, de=de, drho=drho), f)
-    return q, nbrs, f.dt_rule
+    return q, nbrs, f.dt_rule, f.dt_limit
 
 
 def _with_walls(p: Particles, f: Forces) -> Particles:
@@ -1022,9 +1022,12 @@ def _no_failure(dtype) -> dict:
 
 
 def start_carry(scene: Scene, search, particles: Particles, nbrs, params: Params, t_end) -> Carry:
-    """The carry at the start of a run: rates evaluated at t = 0 (pure, differentiable)."""
+    """The carry at the start of a run: rates evaluated at t = 0 (pure, differentiable).
+
+    Its ``courant_max`` starts at the first step's dt over the stability limit at t = 0
+    (``run`` refuses a fixed dt above 1 there)."""
     p = particles._replace(h=smoothing_length(scene, particles))
-    q, nbrs, dt_rule = evaluate(scene, search, p, nbrs, params)
+    q, nbrs, dt_rule, limit = evaluate(scene, search, p, nbrs, params)
     dtype = p.x.dtype
     return Carry(
         particles=q,
@@ -1033,7 +1036,7 @@ def start_carry(scene: Scene, search, particles: Particles, nbrs, params: Params
         t_end=jnp.asarray(t_end, dtype),
         steps=jnp.asarray(0, jnp.int32),
         overflow=jnp.asarray(nbrs.did_buffer_overflow),
-        **_no_failure(dtype),
+        **(_no_failure(dtype) | {"courant_max": dt_rule / limit}),
         dt_min=jnp.asarray(jnp.inf, dtype),
         crossed=_beyond(scene, q),
         through=_beyond(scene, q),
@@ -1339,15 +1342,6 @@ def run(
         carry = restore(scene, search, resume, params, t_end)
     else:
         carry = initial_carry(scene, search, particles, params, t_end)
-    if scene.dt is not None:  # refuse a fixed step beyond the stability limit at t = 0
-        cfl_rule = dataclasses.replace(scene, dt=None, cfl=1.0)
-        limit = float(_jitted(evaluate, cfl_rule, search)(carry.particles, carry.nbrs, params)[2])
-        if scene.dt > limit:
-            raise ValueError(
-                f"dt={scene.dt:g} is above the stability limit dt <= {limit:.4g} "
-                "(Courant number 1 with Monaghan's signal speed c + 1.2 (alpha c + beta mu) and "
-                "the force criterion sqrt(h/|a|)); use a smaller dt or the CFL rule"
-            )
     reallocations = 0
     while bool(carry.overflow):  # the t = 0 rates were computed from a truncated list
         reallocations += 1
@@ -1355,6 +1349,17 @@ def run(
             raise SimulationError("neighbour buffer kept overflowing after 20 reallocations")
         nbrs = regrow(scene, search, carry.particles, carry.nbrs)
         carry = initial_carry(scene, search, particles, params, t_end, nbrs)
+    if scene.dt is not None:  # refuse a fixed step beyond the stability limit at t = 0
+        if resume is None:  # start_carry measured it
+            limit = scene.dt / float(carry.courant_max)
+        else:
+            limit = float(_jitted(evaluate, scene, search)(carry.particles, carry.nbrs, params)[3])
+        if scene.dt > limit:
+            raise ValueError(
+                f"dt={scene.dt:g} is above the stability limit dt <= {limit:.4g} "
+                "(Courant number 1 with Monaghan's signal speed c + 1.2 (alpha c + beta mu) and "
+                "the force criterion sqrt(h/|a|)); use a smaller dt or the CFL rule"
+            )
     start_fn = _start_fn(scene, search)
 
     def synced(p: Particles, nbrs) -> Particles:
