@@ -30,6 +30,7 @@ mirror : for each entry of a symmetric list, its slot in the other row (each pai
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import functools
 import hashlib
 import os
@@ -100,15 +101,21 @@ def _build() -> Path:
     if lib.exists():
         return lib
     lib.parent.mkdir(parents=True, exist_ok=True)
-    print(f"jsph: building the compiled pair sums with {cxx} (once; about 30 s) into {lib}",
-          file=sys.stderr, flush=True)  # fmt: skip
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:  # build, then move: no torn file
-        out = Path(tmp) / lib.name
-        cmd = [cxx, *FLAGS, "-isystem", jax.ffi.include_dir(), str(SOURCE), "-o", str(out)]
-        r = subprocess.run(cmd, capture_output=True, text=True)
-        if r.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
-        os.replace(out, lib)
+    # one build at a time: a second process (a test worker, a notebook) waits for the
+    # first's library instead of compiling the same one beside it
+    with open(lib.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if lib.exists():
+            return lib
+        print(f"jsph: building the compiled pair sums with {cxx} (once; about 30 s) into {lib}",
+              file=sys.stderr, flush=True)  # fmt: skip
+        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:  # build, then move: no torn file
+            out = Path(tmp) / lib.name
+            cmd = [cxx, *FLAGS, "-isystem", jax.ffi.include_dir(), str(SOURCE), "-o", str(out)]
+            r = subprocess.run(cmd, capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
+            os.replace(out, lib)
     return lib
 
 
