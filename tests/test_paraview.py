@@ -9,21 +9,45 @@ installs it); skipped with the reason where ``pvpython`` is absent.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
 import textwrap
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from jsph import io
 
-PVPYTHON = shutil.which("pvpython")
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(PVPYTHON is None, reason="ParaView's pvpython is not on PATH"),
-]
+pytestmark = pytest.mark.slow
+
+
+def _wait_for_install(status: Path, timeout_s: float = 1200.0) -> str | None:
+    """Where .ci/run installs ParaView in the background: wait until it has finished (its
+    status file holds "ok" or why it failed); the reason to skip, or None."""
+    t0 = time.monotonic()
+    while not status.exists() or not status.read_text().strip():
+        if time.monotonic() - t0 > timeout_s:
+            return f"ParaView's background install did not finish in {timeout_s:.0f} s"
+        time.sleep(2.0)
+    text = status.read_text().strip()
+    return None if text == "ok" else text
+
+
+@pytest.fixture(scope="module")
+def pvpython() -> str:
+    """The path of ``pvpython``, or the test skipped with the reason it is absent."""
+    pending = os.environ.get("JSPH_PARAVIEW_INSTALL")
+    if pending and (why := _wait_for_install(Path(pending))):
+        pytest.skip(why)
+    path = shutil.which("pvpython")
+    if path is None:
+        pytest.skip("ParaView's pvpython is not on PATH")
+    return path
+
 
 # ParaView's reader for XDMF 2 syntax (the HyperSlab items jsph writes): "XDMF Reader" in
 # the GUI's reader list.  Its Xdmf3 readers ("Xdmf3 Reader S/T") read no points from these
@@ -51,10 +75,10 @@ PROBE = textwrap.dedent(
 )
 
 
-def _paraview(xdmf, tmp_path) -> dict:
+def _paraview(pvpython: str, xdmf, tmp_path) -> dict:
     script = tmp_path / "probe.py"
     script.write_text(PROBE)
-    r = subprocess.run([PVPYTHON, str(script), str(xdmf)], capture_output=True, text=True,
+    r = subprocess.run([pvpython, str(script), str(xdmf)], capture_output=True, text=True,
                        timeout=300)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -79,10 +103,10 @@ def _jsph(*argv) -> None:
     ],
     ids=["shock-tube", "pipe", "two-phase"],
 )
-def test_paraview_reads_points_fields_and_times(tmp_path, name, argv, extra):
+def test_paraview_reads_points_fields_and_times(pvpython, tmp_path, name, argv, extra):
     _jsph(*argv, "--out", str(tmp_path))
     ours = io.read_frames(tmp_path / f"{name}.h5")
-    pv = _paraview(tmp_path / f"{name}.xdmf", tmp_path)
+    pv = _paraview(pvpython, tmp_path / f"{name}.xdmf", tmp_path)
     n = ours["x"].shape[1]
     assert pv["points"] == n
     assert {"rho", "p", "e", "h", "m", "mobile", "kind"} | extra <= set(pv["arrays"])
