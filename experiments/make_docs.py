@@ -146,6 +146,10 @@ COMMANDS = {
     "experiments/results/two_phase.md": _script("two_phase.py"),
     "experiments/results/walls_1d.md": _script("walls_1d.py"),
     "experiments/results/walls_pipe.md": _script("walls_pipe.py"),
+    "experiments/results/walls_pipe_default.md": _script(
+        "walls_pipe.py --scale 1 --shock-only --with-1d --name walls_pipe_default"
+        " --walls ghost dynamic adami lj+dynamic lj lj@2.02"
+    ),
     "experiments/results/wall_strength.json": _script("wall_strength.py"),
     "experiments/results/wall_strength.md": _script("wall_strength.py"),
     "experiments/results/water.csv": _script("water.py"),
