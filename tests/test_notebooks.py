@@ -7,7 +7,14 @@ import pytest
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+# 04 first: at its small size it fits the wall on the problem that test_calibrate's `jsph
+# calibrate --wall` fits two minutes into the other worker; done by then, the shared disk
+# cache serves that test its compiles (measured one after the other: 55 -> 30 s)
+FIRST = "04_calibrate_walls.ipynb"
+NOTEBOOKS = sorted(
+    (Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"),
+    key=lambda p: (p.name != FIRST, p.name),
+)
 
 
 def test_there_are_notebooks():
