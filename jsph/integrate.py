@@ -1350,8 +1350,9 @@ def run(
         nbrs = regrow(scene, search, carry.particles, carry.nbrs)
         carry = initial_carry(scene, search, particles, params, t_end, nbrs)
     if scene.dt is not None:  # refuse a fixed step beyond the stability limit at t = 0
-        if resume is None:  # start_carry measured it
-            limit = scene.dt / float(carry.courant_max)
+        if resume is None:  # start_carry measured it (0: no moving particle, no limit)
+            courant = float(carry.courant_max)
+            limit = scene.dt / courant if courant > 0 else float("inf")
         else:
             limit = float(_jitted(evaluate, scene, search)(carry.particles, carry.nbrs, params)[3])
         if scene.dt > limit:
