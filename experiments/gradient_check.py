@@ -5,12 +5,17 @@
 
 At three (alpha, beta) points, over the book's 40-step case and a 400-step run of the same
 case (dt = 0.0005), and the FD error curve against the step eps at (1, 1), to show where
-central differences settle.  Writes gradient_check.md and gradient_check.png.
+central differences settle; then the default and adaptive schemes' CFL rollouts, with the
+derivative holding the forward run's time steps fixed (``dt_grad="frozen"``, the default;
+differences replay those steps) and through the CFL rule (``"through"``), and an L-BFGS fit
+of (alpha, beta) on the default scheme with each.  Writes gradient_check.md,
+gradient_check_fits.md and gradient_check.png.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import jax
@@ -53,6 +58,35 @@ def main() -> None:
             print(lines[-1], flush=True)
         curve = cal.fd_error_curve(r, (1.0, 1.0), EPS_CURVE)
         ax.loglog([c["eps"] for c in curve], [c["rel_err"] for c in curve], "o-", label=name)
+    for preset in ("default", "adaptive"):
+        base = cal.prepare(st.PRESETS[preset])
+        for mode in ("frozen", "through"):
+            r = base.replace(dt_grad=mode)
+            g = cal.grad_check(r, POINTS, eps=EPS)
+            name = f"{preset}, CFL ({r.n_steps}-step scan), dt {mode}"
+            for row in g["points"]:
+                lines.append(
+                    f"| {name} | {row['alpha']} | {row['beta']} | {row['grad'][0]:.6e} | "
+                    f"{row['grad'][1]:.6e} | {row['rel_err']:.2e} |"
+                )
+                print(lines[-1], flush=True)
+    fits = [
+        "| time-step derivative | alpha | beta | loss | iterations | L1 rho | L1 v | fit s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    base = cal.prepare(st.DEFAULT, headroom=1.6)
+    for mode in ("frozen", "through"):
+        t0 = time.perf_counter()
+        res = cal.fit(base.replace(dt_grad=mode), alpha=1.0, beta=1.0, iterations=15)
+        wall = time.perf_counter() - t0
+        p = res["params"]
+        l1 = st.run(st.DEFAULT.replace(**p))["l1"]
+        fits.append(
+            f"| {mode} | {p['alpha']:.4f} | {p['beta']:.4f} | {res['loss']:.7f} | "
+            f"{res['iterations']} | {l1['rho']:.5f} | {l1['v']:.5f} | {wall:.0f} |"
+        )
+        print(fits[-1], flush=True)
+    (out / "gradient_check_fits.md").write_text("\n".join(fits) + "\n")
     ax.axvline(EPS, color="0.5", ls="--", lw=0.8, label=f"eps used = {EPS:g}")
     ax.set(
         xlabel="relative FD step eps",

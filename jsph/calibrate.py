@@ -45,6 +45,16 @@ __all__ = [
 ]
 
 FIELDS = st.FIELDS
+DT_GRADS = ("frozen", "through")
+
+
+def _frozen_dt(step):
+    """The step with its time step a constant to the derivative (the value unchanged)."""
+
+    def frozen(c: integrate.Carry, params: Params) -> integrate.Carry:
+        return step(c._replace(dt_next=jax.lax.stop_gradient(c.dt_next)), params)
+
+    return frozen
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,6 +66,14 @@ class Rollout:
     chunk.  ``remat``: ``"chunk"`` checkpoints each chunk of steps (memory ~ the carry per
     chunk plus one chunk's residuals), ``"step"`` also each step inside a chunk (least memory,
     one more forward pass), ``"none"`` stores every step's residuals.
+
+    ``dt_grad`` (CFL rollouts only; a fixed dt is a constant anyway): ``"frozen"`` (the
+    default) differentiates with the time steps the forward run chose held fixed, i.e. the
+    derivative of ``loss_on(params, time_steps(params))`` in its first argument; the value
+    is unchanged.  ``"through"`` also differentiates the CFL rule dt = cfl min_a(...),
+    whose min over particles switches from one particle to another many times in a
+    rollout: a loss with a kink at each switch, where central differences and autodiff
+    part (docs/calibration.md).
     """
 
     cfg: st.ShockTube
@@ -71,33 +89,83 @@ class Rollout:
     smooth_width: float = 0.01
     loss_kind: str = "l1"
     huber: float = 1e-3
+    dt_grad: str = "frozen"
 
-    def final_carry(self, params: Params) -> integrate.Carry:
-        """The carry after ``n_steps`` scan steps (pure, differentiable in ``params``)."""
+    def __post_init__(self):
+        if self.dt_grad not in DT_GRADS:
+            raise ValueError(f"dt_grad must be one of {DT_GRADS}, got {self.dt_grad!r}")
+
+    @property
+    def dtype(self):
+        """The floating-point type of the rollout's particles."""
+        return self.particles.x.dtype
+
+    def replace(self, **changes) -> Rollout:
+        return dataclasses.replace(self, **changes)
+
+    def final_carry(self, params: Params, schedule=None) -> integrate.Carry:
+        """The carry after ``n_steps`` scan steps (pure, differentiable in ``params``).
+
+        ``schedule``: the time step rule's value fed to each step (an array of ``n_steps``,
+        as ``time_steps`` records it) in place of the CFL rule's; None: the scene's rule."""
         scene, search = self.scene, self.search
         step = integrate.make_step(scene, search)
+        if self.dt_grad == "frozen":  # the steps are constants to the derivative
+            step = _frozen_dt(step)
         if self.remat == "step":
             step = jax.checkpoint(step)
         carry = integrate.start_carry(
             scene, search, self.particles, self.nbrs, params, self.cfg.t_end
         )
         n_chunks, rest = divmod(self.n_steps, self.chunk)
+        fed = None if schedule is None else jnp.asarray(schedule, self.particles.x.dtype)
+        if fed is not None and fed.shape != (self.n_steps,):
+            raise ValueError(f"a schedule of {self.n_steps} steps, got shape {fed.shape}")
 
-        def body(c, _):
-            return integrate.scan_steps(step, c, params, self.chunk), None
+        def steps(c, dts, n):
+            def one(c, dt):
+                return step(c if dt is None else c._replace(dt_next=dt), params), None
+
+            return jax.lax.scan(one, c, dts, length=n)[0]
+
+        def body(c, dts):
+            return steps(c, dts, self.chunk), None
 
         if self.remat in ("chunk", "step"):
             body = jax.checkpoint(body)
-        carry, _ = jax.lax.scan(body, carry, None, length=n_chunks)
+        split = n_chunks * self.chunk
+        head = None if fed is None else fed[:split].reshape(n_chunks, self.chunk)
+        carry, _ = jax.lax.scan(body, carry, head, length=n_chunks)
         if rest:
-            carry = integrate.scan_steps(step, carry, params, rest)
+            carry = steps(carry, None if fed is None else fed[split:], rest)
         return carry
 
-    def final(self, params: Params):
+    def time_steps(self, params: Params) -> jax.Array:
+        """The time-step rule's value each of the ``n_steps`` steps was given (the CFL
+        step, clipped to t_end by the step itself) in the rollout at ``params``: the
+        schedule that ``final_carry(..., schedule)`` replays."""
+        step = integrate.make_step(self.scene, self.search)
+        carry = integrate.start_carry(
+            self.scene, self.search, self.particles, self.nbrs, params, self.cfg.t_end
+        )
+
+        def one(c, _):
+            return step(c, params), c.dt_next
+
+        return jax.lax.scan(one, carry, None, length=self.n_steps)[1]
+
+    def final(self, params: Params, schedule=None):
         """Final particles (density re-summed at the final positions) and the carry."""
-        c = self.final_carry(params)
+        c = self.final_carry(params, schedule)
         p = integrate.density_at(self.scene, self.search, c.particles, c.nbrs, params)
         return p, c
+
+    def loss_on(self, params: Params, schedule) -> jax.Array:
+        """``loss`` with the time steps of ``schedule`` (``time_steps``) in place of the
+        CFL rule's: a smooth function of ``params``, whose derivative at the parameters
+        the schedule was recorded at is ``loss``'s with ``dt_grad="frozen"``."""
+        p, c = self.final(params, schedule)
+        return jnp.where(self.valid(c), self._loss_of(p), jnp.nan)
 
     def scale(self) -> dict:
         """The length of each fitted parameter (``to_params``): the spacing for wall_r0."""
@@ -242,7 +310,7 @@ def check(rollout: Rollout, carry: integrate.Carry) -> None:
 # ---- parametrisation: every fitted parameter >= 0 through a softplus -------------------
 
 NAMES = ("alpha", "beta")
-FITTABLE = ("alpha", "beta", "wall_d", "wall_r0")
+FITTABLE = ("alpha", "beta", "alpha_min", "alpha_u", "wall_d", "wall_r0")
 
 
 def _softplus_inv(y: float) -> float:
@@ -307,7 +375,7 @@ def fit(
         p = to_params(th, base, names, scale)
         return {n: float(getattr(p, n)) for n in names}
 
-    theta = encode(start, scale).astype(rollout.particles.x.dtype)
+    theta = encode(start, scale).astype(rollout.dtype)
     # optax's L-BFGS starts with weakly typed scalars that its first update makes strong:
     # without this, the jitted step would compile twice (38 s each for the book's tube)
     state = jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.result_type(x)), opt.init(theta))
@@ -409,10 +477,24 @@ def _loss_fns(rollout: Rollout, names: tuple):
     and the FD error curve of one rollout compile each once."""
     base = rollout.base
 
-    def loss_and_carry(ab):
-        return rollout.loss_and_carry(base._replace(**{n: ab[k] for k, n in enumerate(names)}))
+    def at(ab):
+        return base._replace(**{n: ab[k] for k, n in enumerate(names)})
 
-    return jax.jit(loss_and_carry), jax.jit(jax.value_and_grad(_loss_of_ab(rollout, names)))
+    def loss_and_carry(ab):
+        return rollout.loss_and_carry(at(ab))
+
+    return (
+        jax.jit(loss_and_carry),
+        jax.jit(jax.value_and_grad(_loss_of_ab(rollout, names))),
+        jax.jit(lambda ab: rollout.time_steps(at(ab))),
+        jax.jit(lambda ab, schedule: rollout.loss_on(at(ab), schedule)),
+    )
+
+
+def _replays(rollout: Rollout) -> bool:
+    """Whether the derivative holds the forward run's time steps fixed (a CFL rollout with
+    ``dt_grad="frozen"``): central differences must then replay that schedule."""
+    return rollout.cfg.dt is None and rollout.dt_grad == "frozen"
 
 
 def grad_check(
@@ -431,13 +513,12 @@ def grad_check(
     overflow, e >= 0): the gradient of a blown-up run means nothing.  ``grads``: the AD
     gradients at the points where they were already taken (``fit``'s ``grad_start``, the
     gradient its optimiser stepped with), checked as they are instead of compiling the
-    gradient again.
+    gradient again.  A CFL rollout whose derivative holds the time steps fixed
+    (``dt_grad="frozen"``) is differenced with the schedule its forward run chose at each
+    point held fixed too (``Rollout.loss_on``): the derivative that autodiff takes.
     """
     names = tuple(names)
-    loss_and_carry, vg = _loss_fns(rollout, names)
-
-    def fj(ab):
-        return loss_and_carry(ab)[0]
+    loss_and_carry, vg, schedule_at, loss_on = _loss_fns(rollout, names)
 
     if grads is not None and len(grads) != len(points):
         raise ValueError(f"{len(grads)} gradients for {len(points)} points")
@@ -446,24 +527,33 @@ def grad_check(
         ab = jnp.array(point, dtype=rollout.particles.x.dtype)
         check(rollout, loss_and_carry(ab)[1])
         g = np.asarray(vg(ab)[1] if grads is None else grads[k], dtype=float)
-        fd = _central_difference(fj, ab, eps)
+        if _replays(rollout):
+            schedule = schedule_at(ab)
+            fd = _central_difference(lambda x, s=schedule: loss_on(x, s), ab, eps)
+        else:
+            fd = _central_difference(lambda x: loss_and_carry(x)[0], ab, eps)
         rel = float(np.max(np.abs(g - fd)) / max(np.linalg.norm(fd), 1e-300))
         worst = max(worst, rel)
         rows.append(
             {**dict(zip(names, point, strict=True)), "grad": g.tolist(), "fd": fd.tolist(),
              "rel_err": rel}
         )  # fmt: skip
-    return {"max_rel_err": worst, "eps": eps, "points": rows}
+    mode = "schedule held fixed" if _replays(rollout) else "through the time step"
+    return {"max_rel_err": worst, "eps": eps, "dt_grad": mode, "points": rows}
 
 
 def fd_error_curve(rollout: Rollout, point: tuple[float, float], eps_list) -> list[dict]:
     """max |FD - AD| / |AD| against the FD step, to show where central differences settle."""
-    loss_and_carry, vg = _loss_fns(rollout, NAMES)
+    loss_and_carry, vg, schedule_at, loss_on = _loss_fns(rollout, NAMES)
     ab = jnp.array(point, dtype=rollout.particles.x.dtype)
     g = np.asarray(vg(ab)[1])
+    schedule = schedule_at(ab) if _replays(rollout) else None
     out = []
     for eps in eps_list:
-        fd = _central_difference(lambda x: loss_and_carry(x)[0], ab, eps)
+        if schedule is None:
+            fd = _central_difference(lambda x: loss_and_carry(x)[0], ab, eps)
+        else:
+            fd = _central_difference(lambda x: loss_on(x, schedule), ab, eps)
         out.append({"eps": eps, "rel_err": float(np.max(np.abs(g - fd)) / np.linalg.norm(g))})
     return out
 

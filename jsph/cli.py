@@ -140,8 +140,8 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--problem",
         metavar="NAME",
-        help="a standard problem: liu (default), toro1..toro5, noh, leblanc, wall (a shock "
-        "reflecting off a wall)",
+        help="a standard problem: liu (default), toro1..toro5, noh, leblanc, contact (a "
+        "stationary contact), wall (a shock reflecting off a wall)",
     )
     p.add_argument("--gamma", type=float, help="ratio of specific heats (default 1.4)")
     p.add_argument("--length", type=float, help="length of each side of the tube (0.6)")
@@ -386,9 +386,14 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", not args.float32)
     from . import calibrate as cal
 
-    for name in ("iterations",):
-        if getattr(args, name) < 1:
-            raise CliError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.iterations is None:  # each fit's own default
+        from . import family
+
+        args.iterations = family.ITERATIONS if args.family else 20
+    if args.iterations < 1:
+        raise CliError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.family:
+        return _calibrate_family(args)
     if args.wall not in (None, "none"):
         return _calibrate_wall(args, cal)
     cfg = shock_tube_config(args)
@@ -450,6 +455,105 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+FAMILY_FIXED = ("problem", "left", "right", "t_end", "n_left", "n_right", "window", "length",
+                "gamma", "wall")  # fmt: skip
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(t.strip() for t in text.split(",") if t.strip())
+
+
+def _calibrate_family(args: argparse.Namespace) -> int:
+    """``jsph calibrate --family``: one set of dissipation parameters for a family."""
+    from . import family
+
+    given = [n for n in FAMILY_FIXED if getattr(args, n, None) not in (None, False)]
+    if given:
+        raise CliError(f"--family sets each problem itself: drop --{given[0].replace('_', '-')}")
+    preset = args.book or getattr(args, "preset", None)
+    scheme = shock_tube_config(args, base=None if preset else family.SCHEME)
+    scheme.validate()
+    starts = family.STARTS
+    if args.starts:
+        if len(args.starts) % 2:
+            raise CliError(f"--starts with --family: alpha,beta pairs, got {args.starts}")
+        starts = tuple(zip(args.starts[::2], args.starts[1::2], strict=True))
+    train = _names(args.train) if args.train else family.TRAIN
+    heldout = _names(args.heldout) if args.heldout is not None else family.HELDOUT
+    for name in heldout:
+        if name not in family.HELDOUT:
+            raise CliError(
+                f"unknown held-out problem {name!r}: choose from {', '.join(family.HELDOUT)}"
+            )
+    if not args.size > 0:
+        raise CliError(f"--size must be > 0, got {args.size}")
+    bar = Progress(not args.quiet, "calibrate --family")
+
+    def report(start: int, it: int, n: int, loss: float) -> None:
+        bar(start * n + it, len(starts) * n, it)
+        if bar.enabled:
+            sys.stderr.write(f"  start {start + 1}, loss={loss:.4g}")
+
+    try:
+        res = family.calibrate_family(
+            scheme,
+            train=train,
+            heldout=heldout,
+            starts=starts,
+            size=args.size,
+            iterations=args.iterations,
+            aggregate=args.aggregate,
+            eps=args.eps,
+            check=not args.no_grad_check,
+            out=args.out,
+            progress=report,
+        )
+    except ValueError as err:
+        raise CliError(str(err)) from None
+    finally:
+        bar.close()
+    p0, p1 = res["params_initial"], res["params_final"]
+    fmt = ", ".join
+    print(
+        f"family of {len(res['train'])} ({fmt(res['train'])}), size {res['size']:g}: "
+        f"({fmt(f'{v:.4g}' for v in p0.values())}) -> ({fmt(f'{v:.4g}' for v in p1.values())}) "
+        f"[{fmt(res['fitted'])}], loss {res['loss_initial']:.4g} -> {res['loss_final']:.4g}"
+    )
+    print("| problem | set | L1 rho before | after | mean after/before (rho, v, p, e) |")
+    print("|---|---|---|---|---|")
+    for kind in ("train", "heldout"):
+        for name, row in res[kind].items():
+            b, a = row["before"], row["after"]
+            key = "rho" if "rho" in b else next(iter(b))
+            ratio = "failed" if row["ratio"] is None else f"{row['ratio']:.4f}"
+            print(
+                f"| {name} | {kind} | {b.get(key, 'failed')!s:.8} | {a.get(key, 'failed')!s:.8} "
+                f"| {ratio} |"
+            )
+    ends = [f"({fmt(f'{v:.4g}' for v in f['params_final'].values())})" for f in res["starts"]]
+    print(
+        f"the starts end at {' and '.join(ends)}: "
+        + {None: "one start", True: "the same minimum"}.get(
+            res["same_minimum"], f"apart (spread {res['spread']:.2g})"
+        )
+    )
+    print(
+        "held out: "
+        + (
+            "no problem worse by over 2 %, at least half better"
+            if res["success"]
+            else "worse by over 2 % somewhere, or fewer than half better"
+        )
+    )
+    if "grad_check" in res:
+        print(
+            f"gradient check (time steps held fixed): max relative error "
+            f"{res['grad_check']['max_rel_err']:.2e}"
+        )
+    _print_files_and_json(args, res)
+    return 0
+
+
 def _calibrate_wall(args: argparse.Namespace, cal) -> int:
     """``jsph calibrate --wall``: D of eq. (12) on the reflected shock, from two starts."""
     cfg = shock_tube_config(args, base=None if args.problem else cal.WALL_PROBLEM)
@@ -506,10 +610,7 @@ def _calibrate_wall(args: argparse.Namespace, cal) -> int:
             f"gradient check: max relative error {g['max_rel_err']:.2e} at "
             f"{len(g['points'])} points (central differences, eps={g['eps']:g})"
         )
-    for kind, path in res.get("files", {}).items():
-        print(f"wrote {kind}: {path}")
-    if args.json:
-        print(json.dumps(res))
+    _print_files_and_json(args, res)
     return 0
 
 
@@ -694,6 +795,8 @@ def cmd_sedov(args: argparse.Namespace, cfg=None) -> int:
             gamma=args.gamma,
             t_end=args.t_end,
             h_cap=args.h_cap,
+            alpha=args.alpha,
+            beta=args.beta,
             dtype=dtype,
             **_search(args),
             **_backend(args),
@@ -1019,6 +1122,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=float, default=1.4)
     p.add_argument("--t-end", type=float, default=0.08)
     p.add_argument("--h-cap", type=float, default=2.0, help="h_max / initial h, in [1, 2]")
+    p.add_argument("--alpha", type=float, default=1.0, help="artificial viscosity alpha (1)")
+    p.add_argument("--beta", type=float, default=1.0, help="artificial viscosity beta (1)")
     _add_backend_option(p, "nothing in this scheme")
     _add_search_option(p)
     _add_run_options(p)
@@ -1099,18 +1204,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("calibrate", help="fit alpha, beta by autodiff through the rollout")
     _add_shock_tube_options(p)
-    p.add_argument("--iterations", type=int, default=20, help="optimiser iterations")
+    p.add_argument("--iterations", type=int, help="optimiser iterations (20; with --family 12)")
     p.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
     p.add_argument("--lr", type=float, default=0.08, help="Adam learning rate")
     p.add_argument("--eps", type=float, default=1e-6, help="FD step of the gradient check")
     p.add_argument("--no-heldout", action="store_true", help="skip the held-out problems")
     p.add_argument("--no-grad-check", action="store_true", help="skip the gradient check")
     p.add_argument("--starts", type=_floats(), metavar="D1,D2,...",
-                   help="with --wall: the starting D of each fit (0.5,12)")  # fmt: skip
+                   help="with --wall: the starting D of each fit (0.5,12); with --family: "
+                        "alpha,beta pairs (1,1,0.5,2)")  # fmt: skip
     p.add_argument("--fit-r0", action="store_true", help="with --wall: fit r0 with D")
     p.add_argument("--scan", type=int, default=16, metavar="N",
                    help="with --wall: the loss at N values of D too (0: none)")  # fmt: skip
     p.add_argument("--fit-ab", action="store_true", help="with --wall: fit alpha, beta with D")
+    p.add_argument(
+        "--family",
+        action="store_true",
+        help="fit one set of parameters on a family of Riemann problems and judge it "
+        "on problems it never saw",
+    )
+    p.add_argument(
+        "--train",
+        metavar="A,B,...",
+        help="with --family: the training problems (liu,toro1,toro2,toro3)",
+    )
+    p.add_argument(
+        "--heldout",
+        metavar="A,B,...",
+        help="with --family: the held-out problems (all seven; '' for none)",
+    )
+    p.add_argument(
+        "--aggregate",
+        choices=("mean", "max"),
+        default="mean",
+        help="with --family: the mean of the problems' relative losses, or their smooth "
+        "maximum (no problem worse)",
+    )
+    p.add_argument(
+        "--size",
+        type=float,
+        default=0.5,
+        help="with --family: particles relative to the book's spacing (0.5)",
+    )
     p.set_defaults(func=cmd_calibrate)
     p = sub.add_parser("sweep", help="L1 over an (alpha, beta) grid in one vmap call")
     _add_shock_tube_options(p)

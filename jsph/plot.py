@@ -75,6 +75,40 @@ def loss_curve(out, history: list[dict], name: str = "calibration_loss") -> Path
     return path
 
 
+def family_fit(out, summary: dict, name: str = "family_calibration") -> Path:
+    """A family fit: the loss against iteration from each start, and each problem's error
+    after the fit over its error before (the mean over rho, v, p, e; the Sedov radius's
+    error), the training problems and the held-out ones."""
+    out = Path(out)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    for f in summary["starts"]:
+        hist = f["history"]
+        start = ", ".join(f"{v:.3g}" for v in f["params_initial"].values())
+        ax[0].plot([h["iteration"] for h in hist], [h["loss"] for h in hist], "o-", ms=3,
+                   label=f"from ({start})")  # fmt: skip
+    ax[0].set(xlabel="iteration", ylabel="family loss (1 at the scheme's parameters)",
+              title="fit on " + ", ".join(summary["train"]))  # fmt: skip
+    ax[0].legend()
+    rows = [(n, r["ratio"], "train") for n, r in summary["train"].items()]
+    rows += [(n, r["ratio"], "held out") for n, r in summary["heldout"].items()]
+    y = np.arange(len(rows))[::-1]
+    for yi, (_, ratio, kind) in zip(y, rows, strict=True):
+        if ratio is None:
+            ax[1].text(1.0, yi, "failed", va="center", ha="center", color="C3")
+        else:
+            ax[1].barh(yi, ratio - 1.0, left=1.0, color="C0" if kind == "train" else "C1")
+    ax[1].axvline(1.0, color="k", lw=0.8)
+    ax[1].axvline(1.02, color="0.5", ls="--", lw=0.8, label="2 % worse")
+    ax[1].set_yticks(y, [f"{n} ({k})" for n, _, k in rows])
+    fitted = ", ".join(f"{k} {v:.3g}" for k, v in summary["params_final"].items())
+    ax[1].set(xlabel="error after / before (mean over fields)", title=f"fitted: {fitted}")
+    ax[1].legend(loc="lower right")
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def wall_fit(
     out, cfg, histories: list[list[dict]], finals: list[dict], scan: dict | None = None,
     name: str = "wall_calibration",

@@ -124,15 +124,15 @@ CALIBRATE = [
         "md",
         "# 02 · Calibrating artificial viscosity by autodiff\n\n`jax.grad` through the whole "
         "leap-frog rollout (neighbour search included) gives d loss / d(α, β); optax fits "
-        "them. The small size uses the book's 40-step case with the CFL step; "
-        "`JSPH_NB_FULL=1` uses jsph's default scheme.",
+        "them. The small size uses the book's case (400 particles, 40 fixed steps; the loss "
+        "landscape with the CFL step); `JSPH_NB_FULL=1` uses jsph's default scheme.",
     ),
     ("code", SETUP),
     (
         "code",
         """from jsph import calibrate as cal, plot
 from jsph.scenes import shock_tube as st
-cfg = st.DEFAULT if FULL else st.BOOK.replace(dt=None)
+cfg = st.DEFAULT if FULL else st.BOOK  # the small size: the book's 40 fixed steps
 rollout = cal.prepare(cfg)
 print(rollout.n_steps, "scan steps,", rollout.particles.n, "particles")""",
     ),
@@ -140,7 +140,9 @@ print(rollout.n_steps, "scan steps,", rollout.particles.n, "particles")""",
     (
         "code",
         """n = 7 if FULL else 4
-grid = cal.prepare(cfg.replace(alpha=2.0, beta=3.0))  # largest alpha, beta: smallest CFL steps
+# CFL steps (at the book's fixed dt, small alpha and beta blow up), and the rollout at the
+# largest alpha, beta: it takes the most steps
+grid = cal.prepare(cfg.replace(dt=None, alpha=2.0, beta=3.0))
 sw = cal.sweep(grid, np.linspace(0.1, 2.0, n), np.linspace(0.1, 3.0, n))
 print(f"batched {sw['t_batched']:.2f} s, sequential {sw['t_loop']:.2f} s")
 from IPython.display import Image
@@ -298,6 +300,40 @@ Image(filename=res["files"]["figure"])""",
     ),
 ]
 
+FAMILY = [
+    (
+        "md",
+        "# 06 · One artificial viscosity for a family of problems\n\n"
+        "A fit on one Riemann problem tunes α, β to that problem. Here the loss is the mean, "
+        "over a training family, of each problem's loss relative to its own at the scheme's "
+        "(α, β) = (1, 1), differentiated through every rollout; the fit is then judged on "
+        "problems it never saw. The small size fits on two problems (Liu & Liu, Sod) at a "
+        "tenth of the book's particles and holds out the stationary contact; "
+        "`JSPH_NB_FULL=1` runs `jsph calibrate --family`'s default (four training problems, "
+        "seven held out, about half an hour here).",
+    ),
+    ("code", SETUP),
+    (
+        "code",
+        """from jsph import family
+small = dict(train=("liu", "toro1"), heldout=("contact",), size=0.1, iterations=1,
+             starts=((1.0, 1.0), (0.6, 1.6)))
+res = family.calibrate_family(out="nb_out", **({} if FULL else small))
+print("fitted", res["params_final"],
+      f"family loss {res['loss_initial']:.4f} -> {res['loss_final']:.4f}")
+for kind in ("train", "heldout"):
+    for name, row in res[kind].items():
+        print(f"{kind:8s} {name:18s} error after / before {row['ratio']}")
+print("starts end at the same minimum:", res["same_minimum"], "  held-out success:", res["success"])
+print("gradient check (time steps held fixed):", res["grad_check"]["max_rel_err"])""",
+    ),
+    (
+        "code",
+        """from IPython.display import Image
+Image(filename=res["files"]["figure"])""",
+    ),
+]
+
 
 def write(name: str, cells) -> None:
     nb = nbf.v4.new_notebook()
@@ -319,4 +355,5 @@ if __name__ == "__main__":
     write("02_calibrate_viscosity.ipynb", CALIBRATE)
     write("03_pipe_shock_tube.ipynb", PIPE)
     write("04_calibrate_walls.ipynb", WALLS)
+    write("06_calibrate_family.ipynb", FAMILY)
     print("wrote", *(p.name for p in sorted(HERE.glob("*.ipynb"))))

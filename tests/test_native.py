@@ -187,7 +187,7 @@ def test_gradient_through_a_native_rollout_is_the_jax_one():
     grads = []
     for nat in (False, True):
         r = cal.prepare(st.BOOK.replace(native=nat))
-        _, value_and_grad = cal._loss_fns(r, cal.NAMES)
+        value_and_grad = cal._loss_fns(r, cal.NAMES)[1]
         grads.append(np.asarray(value_and_grad(jnp.asarray([1.0, 1.0]))[1]))
     assert np.all(np.isfinite(grads[0])) and np.all(np.abs(grads[0]) > 0)
     np.testing.assert_allclose(grads[1], grads[0], rtol=1e-9)

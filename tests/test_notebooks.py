@@ -25,6 +25,7 @@ SLOW = {
     "02_calibrate_viscosity.ipynb",
     "03_pipe_shock_tube.ipynb",
     "04_calibrate_walls.ipynb",
+    "06_calibrate_family.ipynb",
 }  # minutes: run with --slow (CI does)
 
 

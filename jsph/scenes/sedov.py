@@ -30,7 +30,8 @@ __all__ = ["Sedov", "build", "shock_radius", "run"]
 @dataclass(frozen=True)
 class Sedov:
     """A point blast: ``dim``, ``n`` particles across the unit box, gamma, E, the ambient
-    rho and p, the end time and how many frames to measure the radius at."""
+    rho and p, the end time, how many frames to measure the radius at, and the artificial
+    viscosity's alpha, beta (eq. 9)."""
 
     dim: int = 2
     n: int = 64
@@ -42,6 +43,8 @@ class Sedov:
     frames: int = 9
     eta: float = 1.2
     h_cap: float = 2.0
+    alpha: float = 1.0
+    beta: float = 1.0
     dtype: str = "float64"
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
     # jsph's compiled pair sums and grid search (jsph.native): None (auto) wherever they build
@@ -57,6 +60,9 @@ class Sedov:
         for name in ("energy", "rho", "p_ambient", "t_end", "eta"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {name}={getattr(self, name)}")
+        for name in ("alpha", "beta"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {name}={getattr(self, name)}")
         if not self.gamma > 1:
             raise ValueError(f"gamma must be > 1, got gamma={self.gamma}")
         if not 1.0 <= self.h_cap <= 2.0:
@@ -106,6 +112,7 @@ def build(cfg: Sedov):
     w = np.where(r < 2 * h, w, 0.0)
     m = np.asarray(p.m)
     e = cfg.p_ambient / ((cfg.gamma - 1) * cfg.rho) + cfg.energy * w / (m * w.sum())
+    params = params._replace(alpha=cfg.alpha, beta=cfg.beta)
     return scene, p._replace(e=jnp.asarray(e, dtype)), params, nb.choose(search, cfg.search)
 
 

@@ -278,6 +278,9 @@ PROBLEMS: dict[str, dict] = {
         window=(-0.07, 0.0),
         length=0.5,
     ),
+    # Toro's stationary contact (his chapter 10, test 6): the pressure and velocity equal on
+    # both sides, only the density jumps; the exact solution is the initial state
+    "contact": dict(left=(1.4, 0.0, 1.0), right=(1.0, 0.0, 1.0), t_end=2.0, window=(-0.5, 0.5)),
     "leblanc": dict(
         left=(1.0, 0.0, 2.0 / 3.0 * 0.1),
         right=(1.0e-3, 0.0, 2.0 / 3.0 * 1.0e-10),
