@@ -5,11 +5,13 @@
 
 Runs ``jsph calibrate --family``'s default fit (``family.calibrate_family``; its summary
 and figure under OUT/family/), a fit of the same scheme on the Liu & Liu tube alone, and
+a fit on the family with the mean loss instead of the smooth maximum (one start), and
 evaluates each held-out problem at two sizes (0.5 and 1 times the book's particles) with
-four choices: the scheme's own (alpha, beta) = (1, 1), the Liu & Liu fit, the family fit,
-and the Morris-Monaghan switch at (1, 1).  Writes family_heldout.csv (one row per problem,
-size and choice: L1 of rho, v, p, e, or the Sedov radius error, and the mean ratio to the
-scheme's own) and family_heldout.md.
+five choices: the scheme's own (alpha, beta) = (1, 1), the Liu & Liu fit, the family fit,
+the family fit with the mean loss, and the Morris-Monaghan switch at (1, 1).  Writes
+family_heldout.csv (one row per problem, size and choice: L1 of rho, v, p, e, or the Sedov
+radius error, and the mean ratio to the scheme's own), family_heldout.md and
+family_other_fits.json.
 """
 
 from __future__ import annotations
@@ -30,24 +32,76 @@ SIZES = (0.5, 1.0)
 FIELDS = ("rho", "v", "p", "e", "radius")
 
 
+def table(rows: list[dict], fits: dict, choices: list[str], sizes) -> list[str]:
+    """The Markdown table of the held-out rows (as family_heldout.csv holds them)."""
+
+    def values(r):
+        return ", ".join(f"{k} = {v:.4g}" for k, v in r["params_final"].items())
+
+    res = fits["max"]
+    lines = [
+        f"Family fit ({', '.join(res['train'])}; size {res['size']:g}; smooth maximum): "
+        f"{values(res)}, family loss {res['loss_initial']:.4f} -> {res['loss_final']:.4f}; "
+        f"with the mean loss: {values(fits['mean'])}; Liu & Liu alone: {values(fits['liu'])}."
+        f" Cells: L1 rho / L1 v (Sedov: |R/R_exact - 1|), then the mean over fields of the "
+        f"error over the scheme's own.",
+        "",
+        "| problem | size | " + " | ".join(choices) + " |",
+        "|---|---|" + "---|" * len(choices),
+    ]
+    for size in sizes:
+        for name in family.HELDOUT:
+            cells = []
+            for label in choices:
+                (r,) = [x for x in rows if x["problem"] == name and float(x["size"]) == size
+                        and x["choice"] == label]  # fmt: skip
+                if "no viscosity switch" in r["error"]:
+                    cells.append("n/a (no switch in the scene)")
+                elif r["error"]:
+                    cells.append("failed")
+                else:
+                    num = {k: float(r[k]) for k in FIELDS if r[k] != ""}
+                    val = f"{num['radius']:.3g}" if "radius" in num else (
+                        f"{num['rho']:.3g} / {num['v']:.3g}")  # fmt: skip
+                    ratio = "" if r["ratio"] == "" else f" ({float(r['ratio']):.3f})"
+                    cells.append(val + ratio)
+            lines.append(f"| {name} | {size:g} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="results/experiments")
     ap.add_argument("--sizes", type=float, nargs="+", default=SIZES)
+    ap.add_argument("--table-only", action="store_true",
+                    help="family_heldout.md again from OUT's CSV and JSON, no runs")  # fmt: skip
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.table_only:
+        with open(out / "family_heldout.csv") as f:
+            rows = list(csv.DictReader(f))
+        fits = json.loads((out / "family_other_fits.json").read_text())
+        choices = list(dict.fromkeys(r["choice"] for r in rows))
+        sizes = list(dict.fromkeys(float(r["size"]) for r in rows))
+        lines = table(rows, fits, choices, sizes)
+        (out / "family_heldout.md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
+        return
     t0 = time.perf_counter()
     res = family.calibrate_family(out=out / "family")
     print(f"family fit: {res['params_final']} in {res['wall_s']:.0f} s", flush=True)
     liu = family.calibrate_family(train=("liu",), heldout=(), starts=((1.0, 1.0),), check=False)
     print(f"Liu & Liu fit: {liu['params_final']} in {liu['wall_s']:.0f} s", flush=True)
+    mean = family.calibrate_family(aggregate="mean", heldout=(), starts=((1.0, 1.0),), check=False)
+    print(f"family fit, mean loss: {mean['params_final']} in {mean['wall_s']:.0f} s", flush=True)
     scheme = family.SCHEME
     own = res["params_initial"]
     choices = {
         "own (1, 1)": (scheme, own),
         "Liu & Liu fit": (scheme, liu["params_final"]),
         "family fit": (scheme, res["params_final"]),
+        "family fit, mean loss": (scheme, mean["params_final"]),
         "switch (1, 1)": (scheme.replace(switch=True), own),
     }
     rows = []
@@ -71,38 +125,12 @@ def main() -> None:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    fitted = ", ".join(f"{k} = {v:.4g}" for k, v in res["params_final"].items())
-    lf = ", ".join(f"{k} = {v:.4g}" for k, v in liu["params_final"].items())
-    lines = [
-        f"Family fit ({', '.join(res['train'])}; size {res['size']:g}): {fitted}, family loss "
-        f"{res['loss_initial']:.4f} -> {res['loss_final']:.4f}; Liu & Liu alone: {lf}. "
-        f"Cells: L1 rho / L1 v (Sedov: |R/R_exact - 1|), then the mean over fields of the "
-        f"error over the scheme's own.",
-        "",
-        "| problem | size | " + " | ".join(choices) + " |",
-        "|---|---|" + "---|" * len(choices),
-    ]
-    for size in args.sizes:
-        for name in family.HELDOUT:
-            cells = []
-            for label in choices:
-                (r,) = [
-                    x
-                    for x in rows
-                    if x["problem"] == name and x["size"] == size and x["choice"] == label
-                ]
-                if r["error"]:
-                    cells.append("failed")
-                    continue
-                val = (
-                    f"{r['radius']:.3g}" if r["radius"] != "" else f"{r['rho']:.3g} / {r['v']:.3g}"
-                )
-                cells.append(val + ("" if r["ratio"] == "" else f" ({r['ratio']:.3f})"))
-            lines.append(f"| {name} | {size:g} | " + " | ".join(cells) + " |")
+    keys = ("params_final", "loss_initial", "loss_final", "train", "size", "times")
+    fits = {"max": {k: res[k] for k in keys}, "mean": {k: mean[k] for k in keys},
+            "liu": {k: liu[k] for k in keys}}  # fmt: skip
+    (out / "family_other_fits.json").write_text(json.dumps(fits))
+    lines = table(rows, fits, list(choices), args.sizes)
     (out / "family_heldout.md").write_text("\n".join(lines) + "\n")
-    (out / "family_liu_fit.json").write_text(
-        json.dumps({k: liu[k] for k in ("params_final", "loss_final", "train", "times")})
-    )
     print("\n".join(lines))
     print(f"total {time.perf_counter() - t0:.0f} s")
 

@@ -1235,10 +1235,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--aggregate",
-        choices=("mean", "max"),
-        default="mean",
-        help="with --family: the mean of the problems' relative losses, or their smooth "
-        "maximum (no problem worse)",
+        choices=("max", "mean"),
+        default="max",
+        help="with --family: the smooth maximum of the problems' relative losses (the "
+        "default: no problem worse) or their mean",
     )
     p.add_argument(
         "--size",

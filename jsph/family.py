@@ -55,6 +55,10 @@ STARTS = ((1.0, 1.0), (0.5, 2.0))  # (alpha, beta): the default, and one either 
 # e < 0 within three steps on Toro 3 and 4 (docs/hard-cases.md), at any alpha, beta
 SCHEME = st.DEFAULT.replace(energy_form="own")
 AGGREGATES = ("mean", "max")
+# the smooth maximum: measured at SIZE, both starts end within 3 % and every training
+# problem improves; with the mean they end apart along a flat valley in beta, and Toro 3
+# gets 8 % worse while the weak shocks improve (docs/calibration.md)
+AGGREGATE = "max"
 ITERATIONS = 12  # L-BFGS iterations per start (each stops early once the loss settles)
 SIZE = 0.5  # the family's particles relative to the book's spacing: Toro 3 with 320
 
@@ -96,7 +100,7 @@ class Family:
     names: tuple[str, ...]
     rollouts: tuple[cal.Rollout, ...]
     loss0: tuple[float, ...]  # each problem's loss at the scheme's parameters
-    aggregate: str = "mean"
+    aggregate: str = AGGREGATE
     temperature: float = 0.02
 
     def __post_init__(self):
@@ -185,7 +189,7 @@ def prepare_family(
     size: float = SIZE,
     headroom: float = 1.6,
     dt_grad: str = "frozen",
-    aggregate: str = "mean",
+    aggregate: str = AGGREGATE,
     temperature: float = 0.02,
 ) -> Family:
     """The ``Family`` of ``train`` (names of ``shock_tube.PROBLEMS``) solved with
@@ -280,7 +284,7 @@ def calibrate_family(
     starts: tuple[tuple[float, ...], ...] = STARTS,
     size: float = SIZE,
     iterations: int = ITERATIONS,
-    aggregate: str = "mean",
+    aggregate: str = AGGREGATE,
     tol: float = 1e-6,
     agree: float = 0.05,
     eps: float = 1e-6,

@@ -56,6 +56,21 @@ def test_rollout_refuses_an_unknown_time_step_derivative():
         cal.Rollout(None, None, None, None, None, None, 1, 1, dt_grad="smooth")
 
 
+def test_the_family_loss_is_one_at_the_start_and_the_max_follows_the_worst():
+    def combine(rel, aggregate, tau=0.02):
+        fam = family.Family(names=(), rollouts=(), loss0=(), aggregate=aggregate,
+                            temperature=tau)  # fmt: skip
+        return float(fam.combine(jnp.asarray(rel)))
+
+    assert combine([1.0, 1.0, 1.0], "max") == pytest.approx(1.0, rel=1e-14)
+    assert combine([0.8, 1.2], "mean") == pytest.approx(1.0)
+    # tau (log sum exp(r / tau) - log K) -> max r - tau log K as tau -> 0
+    assert combine([0.8, 1.2], "max", 1e-3) == pytest.approx(1.2 - 1e-3 * np.log(2), rel=1e-9)
+    assert combine([0.8, 1.2], "mean") < combine([0.8, 1.2], "max") < 1.2
+    with pytest.raises(ValueError, match="aggregate must be one of"):
+        combine([1.0], "median")
+
+
 def test_family_refuses_bad_problems_before_compiling():
     with pytest.raises(ValueError, match="held-out"):
         family.prepare_family(train=("liu", "toro4"))
