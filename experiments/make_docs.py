@@ -110,6 +110,8 @@ COMMANDS = {
     "experiments/results/calibration_memory.csv": _script("calibration_memory.py"),
     "experiments/results/calibration_memory.md": _script("calibration_memory.py"),
     "experiments/results/gradient_check.md": _script("gradient_check.py"),
+    "experiments/results/gradient_check_fits.md": _script("gradient_check.py"),
+    "experiments/results/family_heldout.md": _script("family.py"),
     "experiments/results/hard_cases.csv": _script(
         "hard_cases.py --only toro1 toro2 toro3 toro4 toro5 noh"
     ),
