@@ -304,19 +304,20 @@ FAMILY = [
     (
         "md",
         "# 06 · One artificial viscosity for a family of problems\n\n"
-        "A fit on one Riemann problem tunes α, β to that problem. Here the loss is the mean, "
-        "over a training family, of each problem's loss relative to its own at the scheme's "
-        "(α, β) = (1, 1), differentiated through every rollout; the fit is then judged on "
-        "problems it never saw. The small size fits on two problems (Liu & Liu, Sod) at a "
-        "tenth of the book's particles and holds out the stationary contact; "
+        "A fit on one Riemann problem tunes α, β to that problem. Here each problem of a "
+        "training family has its loss taken relative to its own at the scheme's "
+        "(α, β) = (1, 1), and the family's loss is a smooth maximum of those (no problem "
+        "worse), differentiated through every rollout; the fit is then judged on problems "
+        "it never saw. The small size (one iteration on Liu & Liu at a tenth of the "
+        "book's particles, the stationary contact held out) only shows the calls; "
         "`JSPH_NB_FULL=1` runs `jsph calibrate --family`'s default (four training problems, "
-        "seven held out, about half an hour here).",
+        "seven held out, about 11 minutes here).",
     ),
     ("code", SETUP),
     (
         "code",
         """from jsph import family
-small = dict(train=("liu", "toro1"), heldout=("contact",), size=0.1, iterations=1,
+small = dict(train=("liu",), heldout=("contact",), size=0.1, iterations=1,
              starts=((1.0, 1.0), (0.6, 1.6)))
 res = family.calibrate_family(out="nb_out", **({} if FULL else small))
 print("fitted", res["params_final"],

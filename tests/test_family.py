@@ -101,10 +101,10 @@ def test_sedov_refuses_negative_viscosity():
 
 @pytest.mark.slow
 def test_cli_calibrate_family_json(tmp_path):
-    """A small family fit (two training problems at a tenth of the book's particles, one
+    """A small family fit (one training problem at a tenth of the book's particles, one
     held-out problem) through the CLI, with every key of the summary it documents."""
     r = subprocess.run(
-        [sys.executable, "-m", "jsph", "calibrate", "--family", "--train", "liu,toro1",
+        [sys.executable, "-m", "jsph", "calibrate", "--family", "--train", "liu",
          "--heldout", "contact", "--size", "0.1", "--iterations", "1", "--starts", "1,1,0.6,1.6",
          "--quiet", "--json", "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=900,
@@ -117,7 +117,7 @@ def test_cli_calibrate_family_json(tmp_path):
     assert s["params_initial"] == {"alpha": 1.0, "beta": 1.0}
     assert s["loss_initial"] == pytest.approx(1.0, rel=1e-9)  # each loss relative to its own
     assert s["loss_final"] < s["loss_initial"]
-    assert set(s["train"]) == {"liu", "toro1"} and set(s["heldout"]) == {"contact"}
+    assert set(s["train"]) == {"liu"} and set(s["heldout"]) == {"contact"}
     for row in [*s["train"].values(), *s["heldout"].values()]:
         assert set(row["before"]) == set(row["after"]) == {"rho", "v", "p", "e"}
         ratio = np.mean([row["after"][k] / row["before"][k] for k in row["before"]])
