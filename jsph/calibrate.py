@@ -497,6 +497,17 @@ def _replays(rollout: Rollout) -> bool:
     return rollout.cfg.dt is None and rollout.dt_grad == "frozen"
 
 
+def _differenced(rollout: Rollout, fns: tuple, ab: jax.Array):
+    """The loss that central differences at ``ab`` take, from ``_loss_fns``'s ``fns``: with
+    the schedule of the forward run at ``ab`` replayed where the derivative holds it fixed
+    (``_replays``), else the loss itself."""
+    loss_and_carry, _, schedule_at, loss_on = fns
+    if not _replays(rollout):
+        return lambda x: loss_and_carry(x)[0]
+    schedule = schedule_at(ab)
+    return lambda x: loss_on(x, schedule)
+
+
 def grad_check(
     rollout: Rollout,
     points: list[tuple[float, ...]],
@@ -518,7 +529,8 @@ def grad_check(
     point held fixed too (``Rollout.loss_on``): the derivative that autodiff takes.
     """
     names = tuple(names)
-    loss_and_carry, vg, schedule_at, loss_on = _loss_fns(rollout, names)
+    fns = _loss_fns(rollout, names)
+    loss_and_carry, vg = fns[:2]
 
     if grads is not None and len(grads) != len(points):
         raise ValueError(f"{len(grads)} gradients for {len(points)} points")
@@ -527,11 +539,7 @@ def grad_check(
         ab = jnp.array(point, dtype=rollout.particles.x.dtype)
         check(rollout, loss_and_carry(ab)[1])
         g = np.asarray(vg(ab)[1] if grads is None else grads[k], dtype=float)
-        if _replays(rollout):
-            schedule = schedule_at(ab)
-            fd = _central_difference(lambda x, s=schedule: loss_on(x, s), ab, eps)
-        else:
-            fd = _central_difference(lambda x: loss_and_carry(x)[0], ab, eps)
+        fd = _central_difference(_differenced(rollout, fns, ab), ab, eps)
         rel = float(np.max(np.abs(g - fd)) / max(np.linalg.norm(fd), 1e-300))
         worst = max(worst, rel)
         rows.append(
@@ -544,16 +552,13 @@ def grad_check(
 
 def fd_error_curve(rollout: Rollout, point: tuple[float, float], eps_list) -> list[dict]:
     """max |FD - AD| / |AD| against the FD step, to show where central differences settle."""
-    loss_and_carry, vg, schedule_at, loss_on = _loss_fns(rollout, NAMES)
+    fns = _loss_fns(rollout, NAMES)
     ab = jnp.array(point, dtype=rollout.particles.x.dtype)
-    g = np.asarray(vg(ab)[1])
-    schedule = schedule_at(ab) if _replays(rollout) else None
+    g = np.asarray(fns[1](ab)[1])
+    loss = _differenced(rollout, fns, ab)
     out = []
     for eps in eps_list:
-        if schedule is None:
-            fd = _central_difference(lambda x: loss_and_carry(x)[0], ab, eps)
-        else:
-            fd = _central_difference(lambda x: loss_on(x, schedule), ab, eps)
+        fd = _central_difference(loss, ab, eps)
         out.append({"eps": eps, "rel_err": float(np.max(np.abs(g - fd)) / np.linalg.norm(g))})
     return out
 

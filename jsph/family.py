@@ -384,7 +384,7 @@ def calibrate_family(
         "fitted": list(names),
         "params_initial": initial,
         "params_final": best,
-        "loss_initial": float(np.mean(at_initial)),
+        "loss_initial": float(fam.combine(jnp.asarray(at_initial))),
         "loss_final": min(f["loss_final"] for f in fits),
         "train": train_rows,
         "heldout": held,
