@@ -160,9 +160,12 @@ def test_pipe_shock_tube_rejects_bad_boundary():
 
 @pytest.mark.slow
 def test_compilation_cache_serves_a_second_process(tmp_path):
-    """With the disk cache on, a second fresh process reads its compiles from it."""
-    env = {**os.environ, "JSPH_CACHE": "on", "JSPH_CACHE_DIR": str(tmp_path / "xla")}
-    runs = []
+    """With the disk cache on, a second fresh process reads its compiles from it (with
+    JAX_LOG_COMPILES JAX logs each cache hit; a comparison of compile times, the test before,
+    failed on a loaded machine)."""
+    env = {**os.environ, "JSPH_CACHE": "on", "JSPH_CACHE_DIR": str(tmp_path / "xla"),
+           "JAX_LOG_COMPILES": "1"}  # fmt: skip
+    runs, hits = [], []
     for _ in range(2):
         r = subprocess.run(
             [sys.executable, "-m", "jsph", "shock-tube", "--book", "--json", "--quiet"],
@@ -170,8 +173,9 @@ def test_compilation_cache_serves_a_second_process(tmp_path):
         )  # fmt: skip
         assert r.returncode == 0, r.stderr
         runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
+        hits.append(r.stderr.count("Persistent compilation cache hit"))
     assert any((tmp_path / "xla").iterdir())
-    assert runs[1]["compile_s"] < 0.5 * runs[0]["compile_s"]
+    assert hits[0] == 0 and hits[1] >= 1, hits
     assert runs[1]["l1"] == runs[0]["l1"]
 
 
