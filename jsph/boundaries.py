@@ -12,7 +12,11 @@ circular pipes) and which of the paper's three treatments are on; they combine f
   energy are not evolved: each step they are the fluid's nearby values, Shepard-weighted,
   the pressure lifted hydrostatically under gravity (``physics.wall_extrapolation``); the
   density follows from the EOS, and the mass with it at the particle's fixed volume m / rho,
-  so that a wall beside compressed gas weighs in the density sums as that gas does.  In the
+  so that a wall beside compressed gas weighs in the density sums as that gas does; and the
+  smoothing length is the fluid's nearby one, Shepard-weighted like the rest, so that each
+  fluid particle meets the wall at its own resolution (with the wall's own h, a gas
+  compressed or expanded beside it saw the wall through a kernel too wide or too narrow:
+  the 3D pipe's core L1 rho 0.0082 against 0.0063, measured at a tenth of its size).  In the
   viscous terms a wall particle moves with the fluid's extrapolated velocity mirrored
   across the wall (``wall_velocity``): the wall stops the normal flow and lets the
   tangential slip (no-slip planes: reversed whole).

@@ -750,7 +750,7 @@ def cmd_pipe_shock_tube(args: argparse.Namespace, cfg=None) -> int:
     print(
         f"through a wall in a step, before any backstop: {res['crossed']} particles; "
         f"outside at a step's end (leaked): {res['leaked']}"
-        + (f"; {res['reflections']} crossings put back by the backstop" if cfg.backstop else
+        + (f"; {res['reflections']} crossings put back by the backstop" if cfg.backstop_on else
            "; backstop off")
     )  # fmt: skip
     rows = ["| field | L1 core (r < R/2) | L1 all | L1 1D, same resolution | core / 1D |"]
@@ -1118,7 +1118,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_restart_option(p)
     p.set_defaults(func=cmd_shock_tube)
     p = sub.add_parser("pipe-shock-tube", help="the 3D shock tube in a pipe with walls")
-    p.add_argument("--boundary", help="ghost (default), dynamic, adami, lj, lj+ghost, lj+dynamic")
+    p.add_argument("--boundary", help="adami (the default: the generalised wall), ghost, "
+                   "dynamic, lj, lj+ghost, lj+dynamic")  # fmt: skip
     p.add_argument("--scale", type=float, help="particle-count multiplier (1: 50 000 moving)")
     p.add_argument("--radius", type=float, help="pipe radius R (0.02)")
     p.add_argument("--kernel", choices=("cubic", "quintic", "wendland", "gaussian"),
@@ -1131,7 +1132,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, help="end time (0.2)")
     p.add_argument("--backstop", type=_on_off, metavar="on|off",
                    help="put back particles that cross the end planes (and r = R with ghost "
-                   "walls) and count them (on); off: nothing does, the leak shows")  # fmt: skip
+                   "walls) and count them; off: nothing does, the leak shows (default: on "
+                   "with ghost walls, which need it, off with the others)")  # fmt: skip
     p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
     _add_restart_option(p)

@@ -259,7 +259,7 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
     if walls is not None and walls.extrapolate:  # no ghost images: the columns are the points
-        p, va = extrapolated_walls(scene, p, h, nbrs.idx)
+        p, va, h = extrapolated_walls(scene, p, h, nbrs.idx)
         f = _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, p.m, include)
         return f._replace(wall=(p.rho, p.e, p.m, va)), nbrs
     return _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, m_cols, include), nbrs
@@ -268,27 +268,32 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
 def extrapolated_walls(scene: Scene, p: Particles, h: Array, idx: Array):
     """The state with the wall particles' pressure and internal energy extrapolated from the
     fluid (``physics.wall_extrapolation``), their density from the EOS, their mass at their
-    fixed volume m / rho; and the velocities the viscous terms see (the walls':
-    ``boundaries.wall_velocity``).  A wall particle with no fluid in reach keeps its state."""
+    fixed volume m / rho; the velocities the viscous terms see (the walls':
+    ``boundaries.wall_velocity``); and the smoothing lengths, a wall particle's the fluid's
+    in reach Shepard-averaged like the rest, so that each fluid particle meets the wall at
+    its own resolution (h_ab ~ h_a; with the wall's own, finer or coarser, h the kernel sums
+    near the wall lose or gain weight).  A wall particle with no fluid in reach keeps its
+    state."""
     eos = eos_of(scene, p.phase)
     g = None if scene.gravity is None else _gravity(scene, p.x.dtype)
     pres = eos.pressure(p.rho, p.e)
     fluid, target = p.kind == bd.FLUID, p.kind == bd.WALL
     if scene.native:
-        den, (p_w, e_w, v_w), lift = native.wall_extrapolation(
-            p.x, h, idx, fluid, target, (pres, p.e, p.v), p.rho, g, kernel=scene.kernel,
+        den, (p_w, e_w, v_w, h_w), lift = native.wall_extrapolation(
+            p.x, h, idx, fluid, target, (pres, p.e, p.v, h), p.rho, g, kernel=scene.kernel,
             dim=scene.dim,
         )  # fmt: skip
     else:
         pairs = physics.geometry(p.x, h, idx, scene.kernel, scene.dim)
-        den, (p_w, e_w, v_w), lift = physics.wall_extrapolation(
-            pairs, fluid, target, (pres, p.e, p.v), p.rho, g
+        den, (p_w, e_w, v_w, h_w), lift = physics.wall_extrapolation(
+            pairs, fluid, target, (pres, p.e, p.v, h), p.rho, g
         )
     wall = target & (den > 0)
     e = jnp.where(wall, e_w, p.e)
     rho = jnp.where(wall, eos.density(p_w + lift, e), p.rho)
     va = jnp.where(wall[:, None], bd.wall_velocity(scene.walls, p.x, v_w), p.v)
-    return p._replace(rho=rho, e=e, m=jnp.where(wall, rho * (p.m / p.rho), p.m)), va
+    q = p._replace(rho=rho, e=e, m=jnp.where(wall, rho * (p.m / p.rho), p.m))
+    return q, va, jnp.where(wall, h_w, h)
 
 
 def _forces_at(scene: Scene, p: Particles, params: Params, h, nbrs, xa, va, cols, cols_v,

@@ -141,17 +141,19 @@ def test_reflected_shock_on_a_generalised_wall_holds_and_matches_the_exact_state
     wall particles carrying the gas's state beside them."""
     res = st.run(st.problem("wall", wall="adami"))
     assert res["crossed"] == 0 and res["leaked"] == 0
-    # measured: L1 rho 0.00333, v 3.0e-5, p 0.00368, energy drift 1.1e-4; the mirror image
-    # (the symmetric tube) 0.00471, 1.4e-5, 0.00188; the dynamic wall 0.089, 0.077, 0.21
-    assert res["l1"]["rho"] < 0.005 and res["l1"]["v"] < 1e-4 and res["l1"]["p"] < 0.006
+    # measured: L1 rho 0.00570, v 1.5e-5, p 0.00173, energy drift 6.8e-5 (with the wall's own
+    # h, not the gas's: 0.00333, 3.0e-5, 0.00368, 1.1e-4); the mirror image (the symmetric
+    # tube) 0.00471, 1.4e-5, 0.00188; the dynamic wall 0.089, 0.077, 0.21
+    assert res["l1"]["rho"] < 0.008 and res["l1"]["v"] < 1e-4 and res["l1"]["p"] < 0.003
     assert abs(res["energy_drift"]) < 5e-4  # the wall does no work (v_w = 0 in eq. 8: 7.9e-4)
     last = res["frames"][-1]
     x = last["x"][:, 0]
-    wall = ~last["mobile"] & (x > 0) & (x < 2 * last["h"])  # within the fluid's reach
+    # well within the fluid's reach (the walls carry the compressed gas's h: one lies there)
+    wall = ~last["mobile"] & (x > 0) & (x < 2 * last["h"])
     star = exact.star_state(*st.problem("wall").riemann())  # the gas at rest behind the shock
-    assert wall.sum() >= 2
-    # the pressure is what is extrapolated: measured 3.137, 3.168 against p* = 2.927, as the
-    # last gas particle's (3.168, its e 7 % high: the wall heating of a reflected shock)
+    assert wall.sum() >= 1
+    # the pressure is what is extrapolated: measured 2.864 against p* = 2.927, as the last gas
+    # particle's
     p_wall = 0.4 * last["rho"][wall] * last["e"][wall]
     np.testing.assert_allclose(p_wall, star.p, rtol=0.1)
 
@@ -226,8 +228,8 @@ def test_wall_options_are_checked_before_compiling():
 def test_backstop_crossings_are_counted_before_the_reflection():
     """Ghost walls in a pipe of gas at rest: the backstop puts back what crosses r = R
     (leaked 0), and ``crossed`` counts those particles before it acted (measured: 84)."""
-    cfg = pst.PipeShockTube(left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0), n_fluid=1000,
-                            length=0.1, window=(-0.05, 0.05), t_end=0.02)  # fmt: skip
+    cfg = pst.PipeShockTube(boundary="ghost", left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0),
+                            n_fluid=1000, length=0.1, window=(-0.05, 0.05), t_end=0.02)  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     res = integrate.run(scene, p, params, t_end=cfg.t_end, search=search)
     assert res.leaked == 0 and res.reflections > 0
@@ -237,9 +239,13 @@ def test_backstop_crossings_are_counted_before_the_reflection():
 def test_pipe_backstop_off_reflects_nothing():
     args = cli.build_parser().parse_args(["pipe-shock-tube", "--backstop", "off"])
     assert args.backstop is False
-    cfg = pst.PipeShockTube(n_fluid=500, length=0.05, window=(-0.04, 0.04), backstop=args.backstop)
+    cfg = pst.PipeShockTube(boundary="ghost", n_fluid=500, length=0.05, window=(-0.04, 0.04),
+                            backstop=args.backstop)  # fmt: skip
     assert pst.build(cfg)[0].walls.reflect == ()
     assert pst.build(cfg.replace(backstop=True))[0].walls.reflect == (0, 1, 2)
+    # by default on where the wall needs it (ghost walls), off where it holds by itself
+    assert pst.build(cfg.replace(backstop=None))[0].walls.reflect == (0, 1, 2)
+    assert pst.build(cfg.replace(backstop=None, boundary="adami"))[0].walls.reflect == ()
 
 
 def test_leak_is_counted_when_the_wall_has_no_force():
@@ -318,16 +324,46 @@ def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
         )
 
 
-@pytest.mark.slow
-def test_reduced_pipe_shock_tube_captures_the_shock():
-    """The pipe at 0.15 of the default size (7 560 moving fluid particles), ghost walls,
-    with the compiled search and sums (test_native holds them to the XLA path's).
+def test_generalised_pipe_walls_lie_on_the_finest_lattice_and_close_the_ends():
+    """The generalised wall's particles on the left's lattice along the whole pipe, each of
+    its side's density (the right-hand ones a quarter of the fluid's mass, so the wall holds
+    the right gas's density at the left's spacing), and plates of them closing both ends."""
+    cfg = pst.PipeShockTube(boundary="adami", n_fluid=3000, length=0.15, window=(-0.1, 0.1))
+    scene, p, params, search = pst.build(cfg)
+    x, m, kind = np.asarray(p.x), np.asarray(p.m), np.asarray(p.kind)
+    rho, mobile = np.asarray(p.rho), np.asarray(p.mobile)
+    s_l, s_r = cfg.spacings()
+    wall = kind == bd.WALL
+    assert not np.any(~mobile & ~wall)  # no fixed fluid: the ends are wall plates
+    right = wall & (x[:, 2] > 0)
+    np.testing.assert_allclose(m[right], cfg.right[0] * s_l**3)
+    np.testing.assert_allclose(m[right] / rho[right], s_l**3)  # the left's volume per point
+    # nearest neighbours among the right-hand wall points: the left's FCC bond a / sqrt(2)
+    w = x[right][:400]
+    d = np.linalg.norm(w[:, None] - x[right][None], axis=-1)
+    d[d == 0] = np.inf
+    np.testing.assert_allclose(d.min(axis=1).min(), s_l * 4 ** (1 / 3) / np.sqrt(2), rtol=1e-9)
+    plates = wall & (np.abs(x[:, 2]) > cfg.length)
+    assert np.any(x[plates, 2] > 0) and np.any(x[plates, 2] < 0)
+    # each side's own lattice (the comparison): the right's wall at its own spacing
+    sides = pst.build(cfg.replace(wall_lattice="sides"))[1]
+    r2 = np.asarray(sides.kind) == bd.WALL
+    np.testing.assert_allclose(np.asarray(sides.m)[r2], np.asarray(sides.m)[0])
+    with pytest.raises(ValueError, match="wall_lattice must be one of"):
+        pst.build(cfg.replace(wall_lattice="coarse"))
 
-    Measured: core L1 / 1D L1 at the same axial resolution 0.78, 0.63, 0.77, 0.44 (rho, v, p,
-    e); velocity plateau 0.2 % from u* (at --scale 0.2: 1.38, 0.63, 1.47, 0.70 and 2.2 %).
+
+@pytest.mark.slow
+def test_reduced_pipe_shock_tube_holds_and_captures_the_shock():
+    """The pipe at a tenth of the default size (4 956 moving fluid particles) with its
+    default wall and nothing putting particles back: none crosses r = R or an end plane,
+    and the core is within 1.5x of the 1D run at the same axial resolution.
+
+    Measured (generalised walls, 2026-12-20): crossed 0; core L1 rho, v, p, e 0.0062,
+    0.0092, 0.0072, 0.011; velocity plateau 1.1 % from u*.
     """
-    res = pst.run(pst.PipeShockTube(boundary="ghost", scale=0.15, native=True))
-    assert res["leaked"] == 0 and res["native_sums"]
+    res = pst.run(pst.PipeShockTube(scale=0.1, backstop=False))
+    assert res["crossed"] == 0 and res["leaked"] == 0
     for k in ("rho", "v", "p", "e"):
         assert res["l1_core"][k] <= 1.5 * res["l1_1d"][k], k
         assert res["l1_core"][k] < 0.03, k

@@ -54,6 +54,7 @@ __all__ = [
 ]
 
 BOUNDARIES = ("ghost", "dynamic", "adami", "lj", "lj+ghost", "lj+dynamic")
+WALL_LATTICES = ("sides", "fine")
 
 
 @dataclass(frozen=True)
@@ -69,12 +70,21 @@ class PipeShockTube:
     left, right, gamma, length, t_end, window : the problem (as ``ShockTube``).
     kernel, eta, alpha, beta, eps, cfl : the scheme; h = eta (m / rho)^(1/3), adaptive.
     wall_d, wall_r0 : eq. (12) strength D and range r0 (r0 in units of the left spacing).
-    backstop : True (the default): particles that cross the end planes (and, with ghost
-        walls, r = R) in a step are put back by specular reflection and counted
-        (``reflections``); False: nothing puts them back, so ``leaked`` counts what the
-        wall model let out.  Either way ``crossed`` counts the particles that went beyond a
-        wall surface before any backstop acted: a wall model holds with ``crossed`` 0.
+    backstop : True: particles that cross the end planes (and, with ghost walls, r = R) in
+        a step are put back by specular reflection and counted (``reflections``); False:
+        nothing puts them back, so ``leaked`` counts what the wall model let out; None
+        (the default): on with ghost walls, which need it (their mirror force vanishes as
+        a particle reaches its own image), off with the others.  Either way ``crossed``
+        counts the particles that went beyond a wall surface before any backstop acted: a
+        wall model holds with ``crossed`` 0.
     skin : neighbour-list skin in units of the largest h.
+    wall_lattice : where the generalised wall's (``adami``) particles sit: ``"fine"``
+        (the default), the left's (finer) lattice along the whole pipe, each wall particle
+        of its side's density (mass rho s_L^3), so that the left gas streaming past the
+        diaphragm meets no gaps wider than its own spacing; ``"sides"``, each side's own
+        lattice continued outwards (the right's gaps let 40 of 4 956 particles of the left
+        gas beyond r = R at scale 0.1).  With ``adami`` the ends are closed by plates of
+        wall particles on the same lattice, instead of fixed fluid layers.
     native : jsph's compiled neighbour search (``GridNeighbours(native=True)``: the same
         lists, a rebuild about 15x faster) and compiled pair sums (``Scene.native``: every
         wall model's terms, LJ's eq. 12 and the generalised walls' extrapolation
@@ -82,7 +92,7 @@ class PipeShockTube:
         present), XLA's otherwise.
     """
 
-    boundary: str = "ghost"
+    boundary: str = "adami"
     n_fluid: int = 50_000
     scale: float = 1.0
     radius: float = 0.02
@@ -104,7 +114,8 @@ class PipeShockTube:
     dtype: str = "float64"
     native: bool | None = None
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
-    backstop: bool = True
+    backstop: bool | None = None
+    wall_lattice: str = "fine"
 
     def reference(self) -> st.ShockTube:
         """The 1D Riemann problem of this tube, on the same window (for exact profiles)."""
@@ -140,6 +151,10 @@ class PipeShockTube:
                 f"n_fluid x scale must be at least 100, got {self.n_fluid * self.scale:g}"
             )
         kernels.get(self.kernel)
+        if self.wall_lattice not in WALL_LATTICES:
+            raise ValueError(
+                f"wall_lattice must be one of {WALL_LATTICES}, got {self.wall_lattice!r}"
+            )
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be float32 or float64, got {self.dtype!r}")
         s_r = self.spacings()[1]
@@ -183,6 +198,11 @@ class PipeShockTube:
             dtype=self.dtype,
             native=False if self.native is False else None,  # XLA's path stays XLA's
         )
+
+    @property
+    def backstop_on(self) -> bool:
+        """Whether the backstop acts (``backstop``, or by default with ghost walls only)."""
+        return "ghost" in self.treatments if self.backstop is None else self.backstop
 
     @property
     def treatments(self) -> set[str]:
@@ -238,24 +258,40 @@ def build(cfg: PipeShockTube):
     kern = kernels.get(cfg.kernel)
     s_l, s_r = cfg.spacings()
     (rl, _, pl), (rr, _, pr) = cfg.left, cfg.right
-    m = rl * s_l**3
     h_l, h_r = cfg.eta * s_l, cfg.eta * s_r
     supp = kern.support * max(h_l, h_r)  # the largest interaction radius at t = 0
     R, L = cfg.radius, cfg.length
     tr = cfg.treatments
     layered = bool(tr & {"dynamic", "adami"})  # wall layers as deep as the kernel support
     thick = kern.support * 1.05 if layered else 2.0  # in h, or in spacings
-    groups = []  # (points, rho, e, h, mobile, kind)
+    groups = []  # (points, rho, e, h, mobile, kind, mass)
     a_l, a_r = s_l * 4 ** (1 / 3), s_r * 4 ** (1 / 3)
     z_l, z_r = -a_l / 4, a_r / 4  # lattice planes a quarter cube off the diaphragm
+    # the walls' lattice: the finest fluid's (the left's) along the whole pipe, or each side's
+    s_wall = {s_l: s_l, s_r: s_l if "adami" in tr and cfg.wall_lattice == "fine" else s_r}
+    ends = "adami" in tr  # the generalised wall closes the ends too (else fixed fluid)
+
+    def points(z0, z1, s, depth, origin_z):
+        """(fluid points, volumes, wall points, volumes) of one side's lattice."""
+        fluid, wall = _side(z0, z1, s, R, depth, origin_z)
+        return fluid, np.full(len(fluid), s**3), wall, np.full(len(wall), s**3)
 
     def add(z0, z1, s, rho, p_gas, h, mobile, origin_z):
         depth = thick * (h if layered else s) if layered or "lj" in tr else 0.0
-        fluid, wall = _side(z0, z1, s, R, depth, origin_z)
+        fluid, v_f, wall, v_w = points(z0, z1, s, depth, origin_z)
+        sw = s_wall[s]
+        inner, v_i = fluid, v_f
+        if sw != s:
+            inner, v_i, wall, v_w = points(z0, z1, sw, depth, z_l)
         e = p_gas / ((cfg.gamma - 1) * rho)
-        groups.append((fluid, rho, e, h, mobile, FLUID))
+        # wall particles of this side's density on the walls' lattice: mass rho x volume
+        w = (rho, e, cfg.eta * sw, False, WALL)
+        if not mobile and ends:  # an end plate: the wall model across the disc as well
+            groups.append((inner, *w, rho * v_i))
+        else:
+            groups.append((fluid, rho, e, h, mobile, FLUID, rho * v_f))
         if depth > 0:
-            groups.append((wall, rho, e, h, False, WALL))
+            groups.append((wall, *w, rho * v_w))
 
     cap_l, cap_r = kern.support * h_l * 1.1, kern.support * h_r * 1.1
     add(-L, 0.0, s_l, rl, pl, h_l, True, z_l)
@@ -269,13 +305,13 @@ def build(cfg: PipeShockTube):
     def per(i):
         return np.concatenate([np.full(len(g[0]), g[i]) for g in groups])
 
-    rho, e, h, mobile, kind = per(1), per(2), per(3), per(4).astype(bool), per(5)
+    rho, e, h, mobile, kind, mass = per(1), per(2), per(3), per(4).astype(bool), per(5), per(6)
     particles = Particles.create(
         x=jnp.asarray(x, dtype),
         v=jnp.zeros(x.shape, dtype),
         rho=jnp.asarray(rho, dtype),
         e=jnp.asarray(e, dtype),
-        m=jnp.asarray(np.full(len(x), m), dtype),
+        m=jnp.asarray(mass, dtype),
         h=jnp.asarray(h, dtype),
         mobile=mobile,
         kind=kind,
@@ -305,7 +341,7 @@ def build(cfg: PipeShockTube):
         ghost=ghost,
         ghost_capacity=cap if ghost else 0,
         ghost_reach=search_reach if ghost else 0.0,
-        reflect=((0, 1, 2) if ghost else (1, 2)) if cfg.backstop else (),
+        reflect=((0, 1, 2) if ghost else (1, 2)) if cfg.backstop_on else (),
     )
     scene = Scene(
         dim=3,
@@ -470,7 +506,7 @@ def run(
         "leaked": res.leaked,
         "crossed": res.crossed,
         "reflections": res.reflections,
-        "backstop": cfg.backstop,
+        "backstop": cfg.backstop_on,
         "rebuilds": res.rebuilds,
         "reallocations": res.reallocations,
         "dtype": cfg.dtype,
