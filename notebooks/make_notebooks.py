@@ -183,7 +183,9 @@ PIPE = [
         "# 03 · The shock tube in a 3D pipe\n\nThe seed paper's 3D case: the Liu & Liu states "
         "along a pipe of length 1.2 (z from -0.6 to 0.6), FCC lattices with the 4:1 number "
         "density across the diaphragm, and a wall. The paper's wall particles smeared the "
-        "shock; here ghost (mirror) walls are the default. The small size (scale 0.1, about "
+        "shock; here the default is the generalised wall of Adami et al. (wall particles "
+        "that take the gas's pressure, energy and velocity from beside them), with nothing "
+        "putting particles back: `crossed` counts any that got beyond a wall. The small size (scale 0.1, about "
         "5 000 moving particles, to t = 0.1) runs in about a minute; `JSPH_NB_FULL=1` runs "
         "scale 0.2 to t = 0.2.",
     ),
@@ -193,11 +195,11 @@ PIPE = [
         """from jsph.scenes import pipe_shock_tube as pst
 from jsph import plot
 # native: jsph's compiled neighbour search and pair sums (the same equations as XLA's)
-cfg = pst.PipeShockTube(boundary="ghost", scale=0.2 if FULL else 0.1, t_end=0.2 if FULL else 0.1,
-                        native=True)
+cfg = pst.PipeShockTube(scale=0.2 if FULL else 0.1, t_end=0.2 if FULL else 0.1, native=True)
 res = pst.run(cfg)
-print(f"{res['n_mobile']} moving fluid particles, {res['steps']} steps, "
-      f"{res['s_per_step']:.3f} s/step, leaked {res['leaked']}, compiled sums {res['native_sums']}")
+print(f"{cfg.boundary} walls: {res['n_mobile']} moving fluid particles, {res['n_boundary']} wall "
+      f"particles, {res['steps']} steps, {res['s_per_step']:.3f} s/step, crossed {res['crossed']}, "
+      f"compiled sums {res['native_sums']}")
 print("field  L1 core  L1 all  L1 1D (same axial resolution)")
 for k in ("rho", "v", "p", "e"):
     print(f"{k:5s}  {res['l1_core'][k]:.4f}  {res['l1_all'][k]:.4f}  {res['l1_1d'][k]:.4f}")
@@ -230,18 +232,19 @@ ax[1].set(xlabel="r / R", ylabel="ρ", title="density against radius near the sh
     ),
     (
         "md",
-        "## Which wall? Gas at rest in the pipe\n\nEach treatment, a short run of a uniform "
-        "gas: the largest velocity that appears, and particles that leak out.",
+        "## Which wall? Gas at rest\n\nEach treatment in a 2D box, a short run of a uniform "
+        "gas: the largest velocity that appears, and the particles that got beyond a wall "
+        "(`crossed`, before the ghost wall's backstop put them back).",
     ),
     (
         "code",
         """from jsph import integrate
 from jsph.scenes import box
-for boundary in ("ghost", "dynamic"):
+for boundary in ("adami", "ghost", "dynamic"):
     scene, p, params, search = box.build(dim=2, n=12, boundary=boundary)
     r = integrate.run(scene, p, params, t_end=0.2 if FULL else 0.1, search=search)
     vmax = float(np.abs(np.asarray(r.particles.v)).max())
-    print(f"{boundary:8s} max |v| {vmax:.2e}  leaked {r.leaked}  steps {r.steps}")""",
+    print(f"{boundary:8s} max |v| {vmax:.2e}  crossed {r.crossed}  steps {r.steps}")""",
     ),
 ]
 
