@@ -20,7 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-PIPE = ["pipe-shock-tube", "--scale", "0.1", "--t-end", "0.01", "--no-1d"]
+PIPE = ["pipe-shock-tube", "--boundary", "ghost", "--scale", "0.1", "--t-end", "0.01", "--no-1d"]
 RUNS = [  # (scene label, arguments, backend, the result's key and label)
     ("pipe, scale 0.1", PIPE + ["--backend", "xla"], "xla", ("l1_all", "rho"), "L1 rho"),
     ("pipe, scale 0.1", PIPE, "auto", ("l1_all", "rho"), "L1 rho"),

@@ -309,8 +309,8 @@ def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
     # XLA's search: its lists at capacity x1 overflow in this run, by t = 0.009 (the compiled
     # search's, which auto would pick, did not by t = 0.03: measured, 0 reallocations); the
     # compiled sums over its lists, which is faster and reallocates the same way
-    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), t_end=0.009,
-                            native=False)  # fmt: skip
+    cfg = pst.PipeShockTube(boundary="ghost", n_fluid=3000, length=0.15, window=(-0.1, 0.1),
+                            t_end=0.009, native=False)  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     scene = dataclasses.replace(scene, native=native.auto())
     tight = dataclasses.replace(search, capacity_multiplier=1.0)
@@ -360,7 +360,7 @@ def test_reduced_pipe_shock_tube_holds_and_captures_the_shock():
     and the core is within 1.5x of the 1D run at the same axial resolution.
 
     Measured (generalised walls, 2026-12-20): crossed 0; core L1 rho, v, p, e 0.0062,
-    0.0092, 0.0072, 0.011; velocity plateau 1.1 % from u*.
+    0.0089, 0.0072, 0.011; velocity plateau 1.0 % from u*.
     """
     res = pst.run(pst.PipeShockTube(scale=0.1, backstop=False))
     assert res["crossed"] == 0 and res["leaked"] == 0

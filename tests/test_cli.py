@@ -141,9 +141,11 @@ def test_pipe_shock_tube_json_and_outputs(tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("n_particles", "n_boundary", "steps", "compile_s", "wall_s", "s_per_step",
-                "leaked", "l1_core", "l1_all", "l1_1d"):  # fmt: skip
+                "leaked", "crossed", "reflections", "l1_core", "l1_all", "l1_1d"):  # fmt: skip
         assert key in s
-    assert s["boundary"] == "ghost" and s["leaked"] == 0 and s["n_boundary"] == 0
+    # the default wall, the generalised one, with nothing put back
+    assert s["boundary"] == "adami" and s["backstop"] is False and s["reflections"] == 0
+    assert s["crossed"] == 0 and s["leaked"] == 0 and s["n_boundary"] > 0
     assert set(s["l1_core"]) == set(s["l1_all"]) == {"rho", "v", "p", "e"}
     data = io.read_frames(tmp_path / "pipe_shock_tube.h5")
     assert data["x"].shape[1:] == (s["n_particles"] + s["n_boundary"], 3)

@@ -54,7 +54,7 @@ def _lists(scene, search, p):
         pytest.param(
             lambda: pipe_shock_tube.build(
                 pipe_shock_tube.PipeShockTube(
-                    n_fluid=1500, length=0.15, window=(-0.1, 0.1), native=False
+                    boundary="ghost", n_fluid=1500, length=0.15, window=(-0.1, 0.1), native=False
                 )
             ),
             id="pipe",

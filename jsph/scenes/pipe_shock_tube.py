@@ -284,8 +284,8 @@ def build(cfg: PipeShockTube):
         if sw != s:
             inner, v_i, wall, v_w = points(z0, z1, sw, depth, z_l)
         e = p_gas / ((cfg.gamma - 1) * rho)
-        # wall particles of this side's density on the walls' lattice: mass rho x volume
-        w = (rho, e, cfg.eta * sw, False, WALL)
+        # wall particles of this side's density and h on the walls' lattice: mass rho x volume
+        w = (rho, e, h, False, WALL)
         if not mobile and ends:  # an end plate: the wall model across the disc as well
             groups.append((inner, *w, rho * v_i))
         else:
