@@ -267,31 +267,27 @@ def build(cfg: PipeShockTube):
     groups = []  # (points, rho, e, h, mobile, kind, mass)
     a_l, a_r = s_l * 4 ** (1 / 3), s_r * 4 ** (1 / 3)
     z_l, z_r = -a_l / 4, a_r / 4  # lattice planes a quarter cube off the diaphragm
-    # the walls' lattice: the finest fluid's (the left's) along the whole pipe, or each side's
-    s_wall = {s_l: s_l, s_r: s_l if "adami" in tr and cfg.wall_lattice == "fine" else s_r}
-    ends = "adami" in tr  # the generalised wall closes the ends too (else fixed fluid)
-
-    def points(z0, z1, s, depth, origin_z):
-        """(fluid points, volumes, wall points, volumes) of one side's lattice."""
-        fluid, wall = _side(z0, z1, s, R, depth, origin_z)
-        return fluid, np.full(len(fluid), s**3), wall, np.full(len(wall), s**3)
+    # the generalised wall: on the finest fluid lattice (the left's) along the whole pipe,
+    # and closing the ends too (else fixed fluid); the other walls continue each side's
+    fine = "adami" in tr and cfg.wall_lattice == "fine"
+    ends = "adami" in tr
 
     def add(z0, z1, s, rho, p_gas, h, mobile, origin_z):
         depth = thick * (h if layered else s) if layered or "lj" in tr else 0.0
-        fluid, v_f, wall, v_w = points(z0, z1, s, depth, origin_z)
-        sw = s_wall[s]
-        inner, v_i = fluid, v_f
-        if sw != s:
-            inner, v_i, wall, v_w = points(z0, z1, sw, depth, z_l)
+        fluid, wall = _side(z0, z1, s, R, depth, origin_z)
+        sw, inner = s, fluid  # the walls' lattice spacing, and its points inside r = R
+        if fine and s != s_l:
+            sw = s_l
+            inner, wall = _side(z0, z1, sw, R, depth, z_l)
         e = p_gas / ((cfg.gamma - 1) * rho)
-        # wall particles of this side's density and h on the walls' lattice: mass rho x volume
-        w = (rho, e, h, False, WALL)
+        # wall particles of this side's density and h on the walls' lattice: mass rho sw^3
+        w = (rho, e, h, False, WALL, rho * sw**3)
         if not mobile and ends:  # an end plate: the wall model across the disc as well
-            groups.append((inner, *w, rho * v_i))
+            groups.append((inner, *w))
         else:
-            groups.append((fluid, rho, e, h, mobile, FLUID, rho * v_f))
+            groups.append((fluid, rho, e, h, mobile, FLUID, rho * s**3))
         if depth > 0:
-            groups.append((wall, *w, rho * v_w))
+            groups.append((wall, *w))
 
     cap_l, cap_r = kern.support * h_l * 1.1, kern.support * h_r * 1.1
     add(-L, 0.0, s_l, rl, pl, h_l, True, z_l)
