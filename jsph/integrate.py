@@ -139,7 +139,8 @@ class Forces(NamedTuple):
     p_cols: Array  # pressures of the neighbour columns (images: hydrostatic, see below)
     rho_cols: Array  # densities of the neighbour columns
     wall: tuple | None = None  # generalised walls: the (rho, e, m) the forces were taken at,
-    # and the velocities the viscous terms saw (the walls' mirrored)
+    # the velocities the viscous terms saw (the walls' mirrored) and the h to store for the
+    # next list (``extrapolated_walls``)
 
 
 def n_rows(scene: Scene, p: Particles) -> int:
@@ -259,9 +260,9 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
     if walls is not None and walls.extrapolate:  # no ghost images: the columns are the points
-        p, va, h = extrapolated_walls(scene, p, h, nbrs.idx)
+        p, va, h, h_next = extrapolated_walls(scene, p, h, nbrs.idx)
         f = _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, p.m, include)
-        return f._replace(wall=(p.rho, p.e, p.m, va)), nbrs
+        return f._replace(wall=(p.rho, p.e, p.m, va, h_next)), nbrs
     return _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, m_cols, include), nbrs
 
 
@@ -273,7 +274,14 @@ def extrapolated_walls(scene: Scene, p: Particles, h: Array, idx: Array):
     in reach Shepard-averaged like the rest, so that each fluid particle meets the wall at
     its own resolution (h_ab ~ h_a; with the wall's own, finer or coarser, h the kernel sums
     near the wall lose or gain weight).  A wall particle with no fluid in reach keeps its
-    state."""
+    state.
+
+    Returns ``(q, va, h, h_next)``.  The list was updated with the walls' stored h (the one
+    extrapolated at the previous evaluation), so it covers no more than that: the sums take
+    a wall's h as min(extrapolated, stored), and ``h_next``, the extrapolated one, is stored
+    for the next list.  With the extrapolated h alone, a wall h that grew within a step met
+    a list without the pairs at its new reach (a run and its restart, whose fresh list had
+    them, differed by 0.2 % in a wall particle's e)."""
     eos = eos_of(scene, p.phase)
     g = None if scene.gravity is None else _gravity(scene, p.x.dtype)
     pres = eos.pressure(p.rho, p.e)
@@ -293,7 +301,7 @@ def extrapolated_walls(scene: Scene, p: Particles, h: Array, idx: Array):
     rho = jnp.where(wall, eos.density(p_w + lift, e), p.rho)
     va = jnp.where(wall[:, None], bd.wall_velocity(scene.walls, p.x, v_w), p.v)
     q = p._replace(rho=rho, e=e, m=jnp.where(wall, rho * (p.m / p.rho), p.m))
-    return q, va, jnp.where(wall, h_w, h)
+    return q, va, jnp.where(wall, jnp.minimum(h_w, h), h), jnp.where(wall, h_w, h)
 
 
 def _forces_at(scene: Scene, p: Particles, params: Params, h, nbrs, xa, va, cols, cols_v,
@@ -915,8 +923,13 @@ def _with_walls(p: Particles, f: Forces) -> Particles:
     if f.wall is None:
         return p
     wall = p.kind == bd.WALL
-    rho, e, m = (jnp.where(wall, a, b) for a, b in zip(f.wall[:3], (p.rho, p.e, p.m), strict=True))
-    return p._replace(rho=rho, e=e, m=m)
+    rho, e, m, _, h = f.wall
+    return p._replace(
+        rho=jnp.where(wall, rho, p.rho),
+        e=jnp.where(wall, e, p.e),
+        m=jnp.where(wall, m, p.m),
+        h=jnp.where(wall, h, p.h),
+    )
 
 
 def _dt_limit(scene, h, c, mu_max, dv, mob, alpha, beta, lj_rate=None) -> Array:

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from jsph import cli, io
-from jsph.boundaries import FLUID
 
 
 def run_cli(*args) -> subprocess.CompletedProcess:
@@ -217,17 +216,11 @@ def test_pipe_restart_continues_the_uninterrupted_run(tmp_path, capsys):
     assert 0 < float(state["t"]) < 0.04
     part = pst.run(pst.from_dict(state["config"]), restart=state, with_1d=False)["final"]
     # equal to rounding: the restart's first rates come from the start program, not the
-    # chunk's (1.0e-14 measured on a coordinate of 4e-7, unoptimised code).  The generalised
-    # wall's e is compared on the fluid only: two wall particles at the edge of the gas's
-    # reach ended 0.2 % apart (their e kept from a frame evaluated on a fresh list, which
-    # held a pair at the edge of the support that the running list, built with the wall's
-    # previous h, lacked), while every fluid x, v, rho, e agreed to 1e-12
-    fluid = full["kind"][-1] == FLUID
+    # chunk's (1.0e-14 measured on a coordinate of 4e-7, unoptimised code); the generalised
+    # wall particles' too, whose sums take no h beyond the one their list was built with
+    # (integrate.extrapolated_walls)
     for k in ("x", "v", "rho", "e"):
-        got, want = part[k], full[k][-1]
-        if k == "e":
-            got, want = got[fluid], want[fluid]
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(part[k], full[k][-1], rtol=1e-12, atol=1e-13, err_msg=k)
     capsys.readouterr()
     assert cli.main(["pipe-shock-tube", "--restart", str(h5), "--t-end", "0.05", "--no-1d",
                      "--quiet", "--json"]) == 0  # fmt: skip
