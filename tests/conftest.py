@@ -7,9 +7,19 @@ import tempfile
 # to back: the CI suite 25 min 34 s -> 21 min 59 s, the per-test sum -16 %).  Users' runs
 # are optimised; XLA_FLAGS=--xla_backend_optimization_level=2 ./run.sh test --slow tests
 # those programs.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    flags = os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
-    os.environ["XLA_FLAGS"] = flags.strip()
+# Likewise XLA's older loop emitters in place of its fusion emitters: the same programs
+# compiled in about half the time (a 3D native-against-XLA box test 27 -> 15 s, the blast
+# convergence test 41 -> 26 s, measured one after the other); the results agree to
+# round-off, not bit for bit, so a test compares two programs to a tolerance, never with ==.
+_TEST_FLAGS = {
+    "xla_backend_optimization_level": "0",
+    "xla_cpu_use_fusion_emitters": "false",
+}
+_flags = os.environ.get("XLA_FLAGS", "")
+for _name, _value in _TEST_FLAGS.items():
+    if _name not in _flags:
+        _flags += f" --{_name}={_value}"
+os.environ["XLA_FLAGS"] = _flags.strip()
 
 import jax  # noqa: E402  (XLA_FLAGS is read when the backend starts, after the import)
 import pytest  # noqa: E402

@@ -37,7 +37,7 @@ def test_frozen_time_steps_are_the_replayed_schedule(short_cfl):
     assert int(jnp.sum(schedule > 0)) > 10 and float(jnp.min(schedule)) > 0  # CFL, not fixed
     frozen = value_and_grad(ab)
     replay = jax.jit(jax.value_and_grad(lambda ab: r.loss_on(_ab(r, ab), schedule)))(ab)
-    assert float(frozen[0]) == float(replay[0])
+    np.testing.assert_allclose(frozen[0], replay[0], rtol=1e-13)  # two programs: round-off
     np.testing.assert_allclose(frozen[1], replay[1], rtol=1e-12)
     through = r.replace(dt_grad="through")
     g = jax.jit(jax.grad(lambda ab: through.loss(_ab(through, ab))))(ab)
