@@ -47,6 +47,8 @@ from jax import Array
 __all__ = [
     "FLUID",
     "WALL",
+    "BUFFER",
+    "SPARE",
     "Plane",
     "Pipe",
     "Walls",
@@ -59,7 +61,9 @@ __all__ = [
     "outside",
 ]
 
-FLUID, WALL = 0, 1
+# particle kinds: fluid, wall particles, and an open end's buffer particles and spare slots
+# (``jsph.openings``)
+FLUID, WALL, BUFFER, SPARE = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)

@@ -159,7 +159,18 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--density", choices=("summation", "continuity"))
     p.add_argument("--alpha", type=float, help="artificial viscosity alpha")
     p.add_argument("--beta", type=float, help="artificial viscosity beta")
-    p.add_argument("--ends", choices=("free", "fixed"), help="tube-end treatment")
+    p.add_argument(
+        "--ends",
+        choices=("free", "fixed", "open"),  # shock_tube.ENDS (imported lazily)
+        help="tube ends: free, fixed layers, or open (the gas flows in and out, the waves leave)",
+    )
+    p.add_argument("--spare", type=int, help="spare slots for open ends (default: sized by "
+                   "the exact solution's mass flux)")  # fmt: skip
+    p.add_argument(
+        "--open-condition",
+        choices=("characteristic", "zero-gradient"),  # shock_tube.OPEN_CONDITIONS
+        help="open ends' buffer state: characteristic (default) or zero-gradient",
+    )
     p.add_argument("--conductivity", action=argparse.BooleanOptionalAction, default=None)
     _add_switch_options(p)
     p.add_argument("--alpha-min", type=float, help="floor of the switch (0.25)")
@@ -260,6 +271,8 @@ def shock_tube_config(args: argparse.Namespace, base=None):
         "wall",
         "wall_d",
         "wall_r0",
+        "spare",
+        "open_condition",
     ):
         val = getattr(args, name, None)
         if val is not None:
@@ -361,7 +374,14 @@ def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
     )
     print(f"L1 errors on {tuple(cfg.window)} at t = {res['t_end']:.4g}:", file=out)
     print(_error_table(res["l1"], BOOK_CODE_L1 if book_problem else None), file=out)
-    print(f"relative change of total energy over the run: {res['energy_drift']:.2e}", file=out)
+    if res["energy_drift"] is None:
+        print(
+            f"open ends: {res['spawned']} particles came in, {res['removed']} went out "
+            f"({res['n_spare']} spare slots left)",
+            file=out,
+        )
+    else:
+        print(f"relative change of total energy over the run: {res['energy_drift']:.2e}", file=out)
     for kind, path in res.get("files", {}).items():
         print(f"wrote {kind}: {path}", file=out)
     if args.json:
@@ -380,6 +400,9 @@ def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
             "reallocations",
             "crossed",
             "leaked",
+            "spawned",
+            "removed",
+            "n_spare",
             "courant_max",
             "min_rho",
             "min_e",

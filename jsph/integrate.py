@@ -9,6 +9,7 @@ progress, so the host syncs once per chunk, never once per step.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -22,6 +23,7 @@ from jax import Array
 from . import boundaries as bd
 from . import native, physics
 from . import neighbours as nb
+from . import openings as op
 from .eos import Phases
 from .scene import Scene
 from .state import Params, Particles
@@ -80,6 +82,10 @@ class Carry(NamedTuple):
     through: Array  # [N] bool, sticky: the particle went beyond a wall surface in a step,
     # before any backstop acted: the wall model itself let it through
     reflections: Array  # crossings turned back by reflecting walls
+    spawned: Array  # particles that entered the fluid through an open end (each copied
+    # into a spare slot at the back of its buffer; jsph.openings)
+    removed: Array  # particles that left through an open end's outer face
+    short: Array  # sticky: an open end needed more spare slots than were left
 
 
 CHECKED = ("rho", "e", "v", "x", "h")  # checked for NaN/Inf every step (the first one named)
@@ -114,6 +120,19 @@ def smoothing_length(scene: Scene, p: Particles) -> Array:
     return p.h
 
 
+class Extrapolated(NamedTuple):
+    """The state of the particles extrapolated from the fluid (generalised walls, buffers)
+    that an evaluation used (``extrapolated_boundaries``), [N] or [N, d] each."""
+
+    rho: Array
+    e: Array
+    m: Array
+    va: Array  # the velocities the viscous terms saw (a wall's: the fluid's, mirrored)
+    h: Array  # the h to store for the next list
+    v: Array  # the velocities to store (a buffer's: the fluid's, or the end's imposed one)
+    target: Array  # [N] bool: the particles extrapolated onto
+
+
 class Forces(NamedTuple):
     """What one evaluation of the equations gives at a state (rows: see ``physics``)."""
 
@@ -138,17 +157,17 @@ class Forces(NamedTuple):
     m_cols: Array  # masses of the neighbour columns (images scaled, see boundaries)
     p_cols: Array  # pressures of the neighbour columns (images: hydrostatic, see below)
     rho_cols: Array  # densities of the neighbour columns
-    wall: tuple | None = None  # generalised walls: the (rho, e, m) the forces were taken at,
-    # the velocities the viscous terms saw (the walls' mirrored) and the h to store for the
-    # next list (``extrapolated_walls``)
+    wall: Extrapolated | None = None  # generalised walls and open ends' buffers: their
+    # state the forces were taken at (``extrapolated_boundaries``)
 
 
 def n_rows(scene: Scene, p: Particles) -> int:
-    """Particles that need a neighbour row: all, or only the fluid when the walls need no
-    sums of their own (``Walls.walls_have_rows``)."""
+    """Particles that need a neighbour row: all, or all but the wall particles when they
+    need no sums of their own (``Walls.walls_have_rows``); an open end's buffer and spare
+    slots keep theirs, as they turn into fluid."""
     w = scene.walls
-    if w is not None and not w.walls_have_rows():
-        return int(np.sum(np.asarray(p.kind) == bd.FLUID))
+    if w is not None and not w.walls_have_rows():  # walls come last (Particles.validate)
+        return int(np.sum(np.asarray(p.kind) != bd.WALL))
     return p.n
 
 
@@ -250,8 +269,8 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     """Density (summation form), pressure and acceleration at the state ``p``.
 
     Returns the forces and the updated neighbour list.  With generalised walls
-    (``Walls.extrapolate``) the wall particles' state is extrapolated from the fluid first,
-    and ``Forces.wall`` carries it.
+    (``Walls.extrapolate``) or open ends (``Scene.openings``) the wall and buffer particles'
+    state is extrapolated from the fluid first, and ``Forces.wall`` carries it.
     """
     h = smoothing_length(scene, p)
     nbrs, xa, va, cols, cols_v, m_cols = _columns(scene, search, p, nbrs, h)
@@ -259,49 +278,103 @@ def forces(scene: Scene, search, p: Particles, nbrs, params: Params) -> tuple[Fo
     include = None
     if walls is not None and not walls.sums_include_walls():
         include = cols(p.kind == bd.FLUID)
-    if walls is not None and walls.extrapolate:  # no ghost images: the columns are the points
-        p, va, h, h_next = extrapolated_walls(scene, p, h, nbrs.idx)
+    if extrapolates(scene):  # no ghost images: the columns are the points
+        p, va, h, h_next, target = extrapolated_boundaries(scene, p, h, nbrs.idx)
         f = _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, p.m, include)
-        return f._replace(wall=(p.rho, p.e, p.m, va, h_next)), nbrs
+        return f._replace(wall=Extrapolated(p.rho, p.e, p.m, va, h_next, p.v, target)), nbrs
     return _forces_at(scene, p, params, h, nbrs, xa, va, cols, cols_v, m_cols, include), nbrs
 
 
-def extrapolated_walls(scene: Scene, p: Particles, h: Array, idx: Array):
-    """The state with the wall particles' pressure and internal energy extrapolated from the
-    fluid (``physics.wall_extrapolation``), their density from the EOS, their mass at their
-    fixed volume m / rho; the velocities the viscous terms see (the walls':
-    ``boundaries.wall_velocity``); and the smoothing lengths, a wall particle's the fluid's
-    in reach Shepard-averaged like the rest, so that each fluid particle meets the wall at
-    its own resolution (h_ab ~ h_a; with the wall's own, finer or coarser, h the kernel sums
-    near the wall lose or gain weight).  A wall particle with no fluid in reach keeps its
-    state.
+def extrapolates(scene: Scene) -> bool:
+    """The scene has particles whose state is the fluid's extrapolated: generalised walls
+    (``Walls.extrapolate``) or open ends' buffers (``Scene.openings``)."""
+    return (scene.walls is not None and scene.walls.extrapolate) or scene.openings is not None
 
-    Returns ``(q, va, h, h_next)``.  The list was updated with the walls' stored h (the one
-    extrapolated at the previous evaluation), so it covers no more than that: the sums take
-    a wall's h as min(extrapolated, stored), and ``h_next``, the extrapolated one, is stored
-    for the next list.  With the extrapolated h alone, a wall h that grew within a step met
-    a list without the pairs at its new reach (a run and its restart, whose fresh list had
-    them, differed by 0.2 % in a wall particle's e)."""
+
+def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
+    """The state with the generalised wall and buffer particles' fields extrapolated from the
+    fluid in reach, Shepard-averaged (``physics.wall_extrapolation``): pressure, internal
+    energy and smoothing length, the density then from the EOS.
+
+    * Each keeps its volume m / rho, its mass following the density, so that it weighs in
+      the fluid's density sums as the fluid beside it does (a buffer that kept its mass
+      when a shock reached it weighed in at its old number density: the fluid beside it
+      expanded, and the outflow sent a rarefaction back, measured on the open tube).
+    * A wall particle shows the viscous terms the fluid's velocity mirrored
+      (``boundaries.wall_velocity``).  Its h is
+      the fluid's in reach, so that each fluid particle meets the wall at its own
+      resolution (h_ab ~ h_a; with the wall's own, finer or coarser, h the kernel sums near
+      the wall lose or gain weight).
+    * A buffer particle of an open end takes the fluid's velocity as its own, or the end's
+      prescribed velocity or pressure (``openings.prescribed``), and enters the fluid with
+      the mass it has then.
+
+    A particle with no fluid in reach keeps its state.
+
+    Returns ``(q, va, h, h_next, target)``: ``va`` the velocities the viscous terms see,
+    ``target`` the particles extrapolated onto.  The list
+    was updated with the stored h (the one extrapolated at the previous evaluation), so it
+    covers no more than that: the sums take an extrapolated particle's h as min(extrapolated,
+    stored), and ``h_next``, the extrapolated one, is stored for the next list.  With the
+    extrapolated h alone, a wall h that grew within a step met a list without the pairs at
+    its new reach (a run and its restart, whose fresh list had them, differed by 0.2 % in a
+    wall particle's e)."""
     eos = eos_of(scene, p.phase)
     g = None if scene.gravity is None else _gravity(scene, p.x.dtype)
     pres = eos.pressure(p.rho, p.e)
-    fluid, target = p.kind == bd.FLUID, p.kind == bd.WALL
-    if scene.native:
-        den, (p_w, e_w, v_w, h_w), lift = native.wall_extrapolation(
-            p.x, h, idx, fluid, target, (pres, p.e, p.v, h), p.rho, g, kernel=scene.kernel,
-            dim=scene.dim,
-        )  # fmt: skip
-    else:
-        pairs = physics.geometry(p.x, h, idx, scene.kernel, scene.dim)
-        den, (p_w, e_w, v_w, h_w), lift = physics.wall_extrapolation(
-            pairs, fluid, target, (pres, p.e, p.v, h), p.rho, g
-        )
-    wall = target & (den > 0)
-    e = jnp.where(wall, e_w, p.e)
-    rho = jnp.where(wall, eos.density(p_w + lift, e), p.rho)
-    va = jnp.where(wall[:, None], bd.wall_velocity(scene.walls, p.x, v_w), p.v)
-    q = p._replace(rho=rho, e=e, m=jnp.where(wall, rho * (p.m / p.rho), p.m))
-    return q, va, jnp.where(wall, jnp.minimum(h_w, h), h), jnp.where(wall, h_w, h)
+    walls = scene.walls
+    wall = (p.kind == bd.WALL) if walls is not None and walls.extrapolate else None
+    buffer = (p.kind == bd.BUFFER) if scene.openings is not None else None
+    fluid = p.kind == bd.FLUID
+    target = functools.reduce(jnp.logical_or, [t for t in (wall, buffer) if t is not None])
+    pairs = None if scene.native else physics.geometry(p.x, h, idx, scene.kernel, scene.dim)
+
+    def shepard(source, onto, values, grav):
+        if scene.native:
+            return native.wall_extrapolation(p.x, h, idx, source, onto, values, p.rho, grav,
+                                             kernel=scene.kernel, dim=scene.dim)  # fmt: skip
+        return physics.wall_extrapolation(pairs, source, onto, values, p.rho, grav)
+
+    den, (p_w, e_w, v_w, h_w), lift = shepard(fluid, target, (pres, p.e, p.v, h), g)
+    got = target & (den > 0)
+    p_w = p_w + lift
+    if buffer is not None:
+        # a buffer deeper than the fluid's reach: the values of the buffer in reach that has
+        # them (zero gradient all through), and beyond that the mean of its end's (else it
+        # would keep a stale state and stand still while the rest of an inlet's buffer
+        # moved on)
+        miss = buffer & ~got
+
+        def pick(mask, a, b):
+            return jnp.where(mask if a.ndim == 1 else mask[:, None], a, b)
+
+        pairs_w = (p_w, e_w, v_w, h_w)
+        full = tuple(pick(got, a, b) for a, b in zip(pairs_w, (pres, p.e, p.v, h), strict=True))
+        den2, more, _ = shepard(buffer & got, miss, full, None)
+        fill = miss & (den2 > 0)
+        p_w, e_w, v_w, h_w = (pick(fill, b, a) for a, b in zip(pairs_w, more, strict=True))
+        have = got | fill  # and deeper still: the mean of the end's buffer that has them
+        (p_w, e_w, v_w, h_w), got = op.end_means(scene.openings, p, have, (p_w, e_w, v_w, h_w))
+    v, va = p.v, p.v
+    e = jnp.where(got, e_w, p.e)
+    rho = jnp.where(got, eos.density(p_w, e), p.rho)
+    if buffer is not None:  # the ends' conditions on the fluid's extrapolated state
+        gamma = getattr(scene.eos, "gamma", None)
+        r_b, v_b, p_b = op.buffer_state(scene.openings, p, rho, v_w, p_w, gamma)
+        b = buffer & got
+        if gamma is not None:  # an ideal gas: e from rho and p; else barotropic, rho from p
+            e = jnp.where(b, eos.energy(r_b, p_b), e)
+            rho = jnp.where(b, r_b, rho)
+        else:
+            rho = jnp.where(b, eos.density(p_b, e), rho)
+        v = jnp.where(b[:, None], v_b, v)
+        va = v
+    m = jnp.where(got, rho * (p.m / p.rho), p.m)  # at a fixed volume m / rho
+    if wall is not None:
+        w = wall & got
+        va = jnp.where(w[:, None], bd.wall_velocity(walls, p.x, v_w), va)
+    q = p._replace(rho=rho, e=e, m=m, v=v)
+    return q, va, jnp.where(got, jnp.minimum(h_w, h), h), jnp.where(got, h_w, h), target
 
 
 def _forces_at(scene: Scene, p: Particles, params: Params, h, nbrs, xa, va, cols, cols_v,
@@ -845,7 +918,7 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
     if scene.energy:
         ve = v
         if f.wall is not None:
-            ve = jnp.where((p.kind == bd.WALL)[:, None], f.wall[3], v)
+            ve = jnp.where(f.wall.target[:, None], f.wall.va, v)
         if isinstance(f.g_e, BlockedTerms):  # de_a = 1/2 sum_b g_ab . v_ab
             de = 0.5 * _blocked_sum(f, f.g_e.g_e, ve)
         elif isinstance(f.g_e, NativeTerms):
@@ -869,6 +942,8 @@ def heating(scene: Scene, f: Forces, p: Particles, v: Array, params: Params) -> 
         de = jnp.where(evolves, _pad(de, n), 0.0)
     drho = jnp.zeros_like(f.rho)
     if scene.density == "continuity":
+        if scene.openings is not None:  # a buffer moves with its extrapolated velocity
+            v = jnp.where((p.kind == bd.BUFFER)[:, None], f.wall.va, v)
         phases = isinstance(scene.eos, Phases)
         if isinstance(f.g_e, NativeTerms):  # eq. (7) and the diffusion in one compiled pass
             drho = _native_continuity(scene, f, p, v, params)
@@ -919,16 +994,18 @@ def evaluate(scene: Scene, search, p: Particles, nbrs, params: Params):
 
 
 def _with_walls(p: Particles, f: Forces) -> Particles:
-    """``p`` with the generalised walls' state that ``f`` was evaluated at (else ``p``)."""
+    """``p`` with the extrapolated (generalised wall, buffer) particles' state that ``f``
+    was evaluated at (else ``p``)."""
     if f.wall is None:
         return p
-    wall = p.kind == bd.WALL
-    rho, e, m, _, h = f.wall
+    w = f.wall
+    t, t_v = w.target, w.target[:, None]
     return p._replace(
-        rho=jnp.where(wall, rho, p.rho),
-        e=jnp.where(wall, e, p.e),
-        m=jnp.where(wall, m, p.m),
-        h=jnp.where(wall, h, p.h),
+        rho=jnp.where(t, w.rho, p.rho),
+        e=jnp.where(t, w.e, p.e),
+        m=jnp.where(t, w.m, p.m),
+        h=jnp.where(t, w.h, p.h),
+        v=jnp.where(t_v, w.v, p.v),
     )
 
 
@@ -1008,6 +1085,12 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
         if scene.switch:
             q = q._replace(av=advance_alpha(scene, p.av, f.dav, dt, params))
         q = _with_walls(q, f)
+        spawned, removed, short = carry.spawned, carry.removed, carry.short
+        if scene.openings is not None:  # across the open ends (before the walls' backstop)
+            q, k_in, k_out, k_short = op.transfer(scene.openings, q)
+            spawned = spawned + jnp.where(active, k_in, 0)
+            removed = removed + jnp.where(active, k_out, 0)
+            short = short | (active & k_short)
         reflections = carry.reflections
         through = carry.through | (active & _beyond(scene, q))
         if scene.walls is not None and scene.walls.reflect:  # a non-empty tuple
@@ -1036,6 +1119,9 @@ def make_step(scene: Scene, search) -> Callable[[Carry, Params], Carry]:
             crossed=carry.crossed | _beyond(scene, q),
             through=through,
             reflections=reflections,
+            spawned=spawned,
+            removed=removed,
+            short=short,
         )
 
     return step
@@ -1097,6 +1183,16 @@ def start_carry(scene: Scene, search, particles: Particles, nbrs, params: Params
         crossed=_beyond(scene, q),
         through=_beyond(scene, q),
         reflections=jnp.asarray(0, jnp.int32),
+        **_no_openings_yet(),
+    )
+
+
+def _no_openings_yet(spawned: int = 0, removed: int = 0) -> dict:
+    """The Carry's open-end counters at the start of a run (or a restart's stored ones)."""
+    return dict(
+        spawned=jnp.asarray(spawned, jnp.int32),
+        removed=jnp.asarray(removed, jnp.int32),
+        short=jnp.asarray(False),
     )
 
 
@@ -1181,6 +1277,8 @@ class RunResult(NamedTuple):
     courant_max: float = 0.0  # largest dt / stability limit of a step taken (CFL runs: ~cfl)
     search: str = ""  # the neighbour search that ran (``neighbours.describe``)
     backend: str = ""  # where the pair sums ran: "native" (jsph.native) or "xla"
+    spawned: int = 0  # particles that entered through an open end (jsph.openings)
+    removed: int = 0  # particles that left through an open end
 
     def speed(self, n: int) -> dict:
         """steps, compile_s, wall_s, s_per_step, particle_steps_per_s (n particles), leaked,
@@ -1256,6 +1354,8 @@ def state_of(carry: Carry) -> dict:
     p = carry.particles
     out = {k: np.asarray(getattr(p, k)) for k in ("rho", "h", "dv", "de", "drho")}
     out["m"] = np.asarray(p.m)  # a generalised wall's mass follows its density
+    out["kind"] = np.asarray(p.kind)  # through open ends particles change kind
+    out["mobile"] = np.asarray(p.mobile)
     out["crossed"] = np.asarray(carry.crossed)
     out["through"] = np.asarray(carry.through)
     if p.av is not None:
@@ -1267,6 +1367,8 @@ def state_of(carry: Carry) -> dict:
         steps=int(carry.steps),
         dt_min=float(carry.dt_min),
         reflections=int(carry.reflections),
+        spawned=int(carry.spawned),
+        removed=int(carry.removed),
     )
     return out
 
@@ -1309,6 +1411,7 @@ def restore(scene: Scene, search, state: dict, params: Params, t_end: float) -> 
         crossed=jnp.asarray(state["crossed"], bool),
         through=jnp.asarray(state.get("through", state["crossed"]), bool),  # older files
         reflections=jnp.asarray(state["reflections"], jnp.int32),
+        **_no_openings_yet(state.get("spawned", 0), state.get("removed", 0)),
     )
 
 
@@ -1425,8 +1528,8 @@ def run(
         if scene.density != "summation":
             return p
         q = start_fn(p, nbrs, params, t_end).particles
-        if scene.walls is not None and scene.walls.extrapolate:  # the walls' state with it
-            return p._replace(rho=q.rho, h=q.h, e=q.e, m=q.m)
+        if extrapolates(scene):  # the walls' and buffers' state with it
+            return p._replace(rho=q.rho, h=q.h, e=q.e, m=q.m, v=q.v)
         return p._replace(rho=q.rho, h=q.h)
 
     frames: list[dict] = []
@@ -1476,6 +1579,14 @@ def run(
             continue
         if int(new.bad_step) >= 0:
             raise fail(_non_finite_message(scene, new), new)
+        if bool(new.short):
+            spare = int(np.sum(np.asarray(carry.particles.kind) == bd.SPARE))
+            raise fail(
+                f"the open ends ran out of spare slots between t={float(carry.particles.t):.6g} "
+                f"and t={float(new.particles.t):.6g} ({spare} left at the chunk's start, "
+                f"{particles.n} slots in all): build the scene with more spare slots",
+                new,
+            )
         courant = float(new.courant_max)  # the carry keeps the running maximum
         if scene.dt is not None and courant > COURANT_REFUSE:
             raise fail(
@@ -1511,6 +1622,8 @@ def run(
         courant_max=courant,
         search=nb.describe(search),
         backend="native" if scene.native else "xla",
+        spawned=int(carry.spawned),
+        removed=int(carry.removed),
     )
 
 

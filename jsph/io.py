@@ -11,13 +11,15 @@ Layout of ``<out>/<name>.h5`` (all particles, all saved frames; N is fixed over 
     /h        [F, N]      smoothing length
     /m        [N]         mass
     /mobile   [N]         1 for moving particles, 0 for fixed ones (end layers, walls)
-    /kind     [N]         0 fluid, 1 wall particle
+    /kind     [N]         0 fluid, 1 wall particle, 2 buffer, 3 spare (at the first frame)
     /phase    [N]         which fluid (scenes of several phases only)
     /xyz      [F, N, 3]   positions padded with zeros to 3 components (for XDMF readers)
     /v3       [F, N, 3]   velocities padded likewise
     /state/   raw leap-frog state per frame, for ``--restart`` (see ``read_state``):
               rho, h [F, N] (the carried values, not re-summed), dv [F, N, d], de, drho,
-              crossed, through [F, N]; dt_next, steps, dt_min, reflections [F]
+              crossed, through, m, kind, mobile [F, N] (through open ends kinds change,
+              and the XDMF takes these); dt_next, steps, dt_min, reflections, spawned,
+              removed [F]
     attrs     ``config`` (JSON, written first), ``summary`` (JSON of the run's measured
               numbers, written when the run completes)
 
@@ -212,6 +214,9 @@ def write_xdmf(h5path) -> Path:
         t = f["t"][()]
         n = f["rho"].shape[1]
         info = {k: (f[k].shape, f[k].dtype) for k in f if isinstance(f[k], h5py.Dataset)}
+        if "state" in f:
+            info.update({f"state/{k}": (f["state"][k].shape, f["state"][k].dtype)
+                         for k in ("m", "mobile", "kind") if k in f["state"]})  # fmt: skip
     name = h5path.name
     grids = []
     for i, ti in enumerate(t):
@@ -226,6 +231,12 @@ def write_xdmf(h5path) -> Path:
             f"{_slab(name, 'v3', i, *info['v3'])}</Attribute>"
         )
         for k in ("m", "mobile", "kind") + (("phase",) if "phase" in info else ()):
+            if f"state/{k}" in info:  # per frame (open ends change kinds, walls their m)
+                attrs.append(
+                    f'<Attribute Name="{k}" AttributeType="Scalar" Center="Node">'
+                    f"{_slab(name, f'state/{k}', i, *info[f'state/{k}'])}</Attribute>"
+                )
+                continue
             shape, dtype = info[k]
             kind = "Float" if np.dtype(dtype).kind == "f" else "Int"
             attrs.append(

@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .boundaries import BUFFER, SPARE  # noqa: E402
+
 # Scenes call these functions; the functions take what they need of a scene from its
 # configuration (``cfg.exact_fields``, ``cfg.frame_fields``, ...), so plot imports none.
 FIELDS = ("rho", "v", "p", "e")  # the panels, in order
@@ -28,15 +30,20 @@ def shock_tube_axes(axes, cfg, fr: dict, l1: dict | None = None, label: str = "S
     """Draw rho, v, p, e against x on four axes: particles as dots, the exact solution as lines."""
     x = fr["x"][:, 0]
     mob = fr["mobile"]
-    xs = np.linspace(x.min(), x.max(), 2000)
+    kind = fr.get("kind", np.zeros(len(x), int))
+    live = kind != SPARE  # an open end's spare slots wait far away
+    xs = np.linspace(x[live].min(), x[live].max(), 2000)
     ref = cfg.exact_fields(xs, fr["t"])
     got = cfg.frame_fields(fr)
+    rest = [(~mob & (kind == BUFFER), "buffer particles"),
+            (~mob & live & (kind != BUFFER), "fixed end particles")]  # fmt: skip
     for ax, k in zip(np.ravel(axes), FIELDS, strict=True):
         ax.axvspan(*cfg.window, color="0.93", zorder=0)
         ax.plot(xs, np.asarray(ref[k]), "k-", lw=1.2, label="exact")
         ax.plot(x[mob], got[k][mob], ".", ms=3, label=label)
-        if (~mob).any():
-            ax.plot(x[~mob], got[k][~mob], "x", ms=3, color="0.5", label="fixed end particles")
+        for sel, name in rest:
+            if sel.any():
+                ax.plot(x[sel], got[k][sel], "x", ms=3, color="0.5", label=name)
         ax.set_xlabel("x (dimensionless)")
         ax.set_ylabel(_LABELS[k])
         if l1 is not None:

@@ -10,6 +10,7 @@ from jax import Array
 from . import kernels
 from .boundaries import Walls
 from .eos import IdealGas, Phases
+from .openings import Openings
 from .physics import SENSOR_SIZE
 from .state import learned_sensor
 
@@ -66,6 +67,8 @@ class Scene:
     dt : a fixed time step, or None for the CFL rule.
     cfl : Courant number of the CFL rule.
     walls : wall surfaces and treatments (``jsph.boundaries.Walls``), or None.
+    openings : inflow and outflow ends with their buffers (``jsph.openings.Openings``), or
+        None: particles enter and leave through them, on a pool of spare slots.
     gravity : a constant body force per unit mass, one component per axis.
     damping : a relaxation time tau: every particle also accelerates by -v / tau.  For
         settling a scene into its discrete equilibrium before a measured run, never in one.
@@ -115,6 +118,7 @@ class Scene:
     drive: tuple[float, ...] | None = None  # an imposed uniform -grad p (Pa/m), per axis
     damping: float | None = None  # relaxation time tau of a -v / tau damping (settling runs)
     native: bool = False  # compiled density and momentum passes (jsph.native)
+    openings: Openings | None = None  # inflow and outflow ends (jsph.openings)
 
     def __post_init__(self):
         object.__setattr__(self, "switch", normalise_switch(self.switch))
@@ -161,6 +165,21 @@ class Scene:
             raise ValueError("delta_sph=True needs density='continuity' (it diffuses eq. 7)")
         if not self.eta > 0:
             raise ValueError(f"eta must be positive, got eta={self.eta}")
+        if self.openings is not None:
+            for e in self.openings.ends:
+                if not 0 <= e.axis < self.dim:
+                    raise ValueError(f"an open end's axis must be in [0, {self.dim}), got {e.axis}")
+                if e.velocity is not None and len(e.velocity) != self.dim:
+                    raise ValueError(f"an open end's velocity needs {self.dim} components")
+                if e.far is not None and not isinstance(self.eos, IdealGas):
+                    raise ValueError("an open end's far state (characteristic) needs an ideal gas")
+            if self.walls is not None and self.walls.ghost:
+                raise ValueError("open ends take wall particles, not ghost walls")
+            if self.h_mode == "gradh" or isinstance(self.eos, Phases) or self.switch:
+                raise ValueError(
+                    "open ends cover one fluid with a constant or adaptive h and no viscosity "
+                    "switch"
+                )
         if self.native:
             self._check_native()
 

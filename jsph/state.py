@@ -36,7 +36,7 @@ class Particles(NamedTuple):
     de: Array
     drho: Array
     t: Array  # scalar time
-    kind: Array  # [N] int: 0 fluid, 1 wall particle (see ``jsph.boundaries``)
+    kind: Array  # [N] int: 0 fluid, 1 wall particle, 2 buffer, 3 spare (``jsph.boundaries``)
     av: Array | None = None  # [N] viscosity coefficient alpha_a, when a switch is on
     phase: Array | None = None  # [N] int: which fluid (index into the scene's Phases)
 
@@ -76,16 +76,18 @@ class Particles(NamedTuple):
             i = int(np.argmax(e < 0))
             raise ValueError(f"e must be non-negative, got e={e[i]} at particle {i}")
         kind = np.asarray(self.kind)
-        if not np.isin(kind, (0, 1)).all():
-            i = int(np.argmax(~np.isin(kind, (0, 1))))
+        if not np.isin(kind, (0, 1, 2, 3)).all():
+            i = int(np.argmax(~np.isin(kind, (0, 1, 2, 3))))
             raise ValueError(
-                f"kind must be 0 (fluid) or 1 (wall), got kind={kind[i]} at particle {i}"
+                f"kind must be 0 (fluid), 1 (wall), 2 (buffer) or 3 (spare), got "
+                f"kind={kind[i]} at particle {i}"
             )
-        if (np.diff(kind) < 0).any():
-            i = int(np.argmax(np.diff(kind) < 0)) + 1
-            raise ValueError(f"wall particles must come after all fluid ones: fluid at {i}")
-        if kind.size and kind.min() == 1:
-            raise ValueError("no fluid particles: every particle is a wall particle")
+        wall = kind == 1
+        if (np.diff(wall.astype(int)) < 0).any():
+            i = int(np.argmax(np.diff(wall.astype(int)) < 0)) + 1
+            raise ValueError(f"wall particles must come after all others: kind {kind[i]} at {i}")
+        if not (kind == 0).any():
+            raise ValueError("no fluid particles: every particle is a wall, buffer or spare one")
         if (np.asarray(self.mobile) & (kind == 1)).any():
             i = int(np.argmax(np.asarray(self.mobile) & (kind == 1)))
             raise ValueError(f"wall particle {i} is marked mobile; walls are fixed")

@@ -237,7 +237,7 @@ def test_inflow_end_layers_drift_with_the_gas():
 def test_particles_create_rejects_inconsistent_kind():
     p = Particles.create(x=np.linspace(0, 1, 4), v=np.zeros(4), rho=1.0, e=1.0, m=0.25, h=0.3)
     with pytest.raises(ValueError, match="kind must be 0"):
-        p._replace(kind=p.kind.at[1].set(3)).validate()
+        p._replace(kind=p.kind.at[1].set(4)).validate()
 
 
 @pytest.mark.parametrize(

@@ -17,8 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import exact, integrate, kernels, native
-from ..boundaries import FLUID, WALL, Plane, Walls
+from ..boundaries import BUFFER, FLUID, SPARE, WALL, Plane, Walls
 from ..eos import IdealGas
+from ..openings import OpenEnd, Openings
 from ..scene import DENSITY_FORMS, Scene, check_switch, sensor_weights
 from ..state import FIELDS, Params, Particles
 
@@ -40,7 +41,8 @@ __all__ = [
     "FIELDS",
 ]
 
-ENDS = ("free", "fixed")
+ENDS = ("free", "fixed", "open")
+OPEN_CONDITIONS = ("characteristic", "zero-gradient")
 LAYOUTS = ("book", "centred")
 ENERGY_FORMS = ("symmetric", "own")
 WALLS = ("none", "lj", "dynamic", "adami")
@@ -66,9 +68,16 @@ class ShockTube:
         a constant smoothing length, or None for the adaptive h = eta m / rho; ``grad_h``
         (with h None) solves h and rho together and adds the grad-h terms (the energy
         equation then takes the own-pressure form).  ``dt`` is a
-        fixed step or None for the CFL rule.  ``ends`` is ``"free"`` (the book's) or
+        fixed step or None for the CFL rule.  ``ends`` is ``"free"`` (the book's),
         ``"fixed"``: a layer of frozen particles in the initial state beyond each end,
-        wide enough to fill the kernel support, so the ends do not expand.
+        wide enough to fill the kernel support, so the ends do not expand (and reflect
+        what reaches them), or ``"open"``: a buffer as deep beyond each end through which
+        the gas flows in and out and the waves leave (``jsph.openings``; the buffer takes
+        the gas's state beside the end), on a pool of ``spare`` slots (None: as many as the
+        exact solution's mass flux can bring in by ``t_end``, and 16 more).  The buffer
+        holds the characteristic state against the initial state beyond each end
+        (``open_condition="characteristic"``: a rarefaction leaves exactly, a shock nearly)
+        or the gas's beside the end (``"zero-gradient"``).
     layout : ``"book"`` (the book's: left particles from -L, right ones ending at L, which
         leaves a gap of dxl + dxr at the diaphragm) or ``"centred"`` (each particle at the
         centre of its cell: the gap is (dxl + dxr) / 2, no density hole at the diaphragm).
@@ -124,6 +133,8 @@ class ShockTube:
     wall: str = "none"
     wall_d: float = 1.0
     wall_r0: float | None = None
+    spare: int | None = None
+    open_condition: str = "characteristic"
 
     def riemann(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """The left and right states of the exact solution (a wall: the left's mirror)."""
@@ -199,6 +210,14 @@ class ShockTube:
             )
         if self.ends not in ENDS:
             raise ValueError(f"ends must be one of {ENDS}, got {self.ends!r}")
+        if self.open_condition not in OPEN_CONDITIONS:
+            raise ValueError(
+                f"open_condition must be one of {OPEN_CONDITIONS}, got {self.open_condition!r}"
+            )
+        if self.spare is not None and not self.spare >= 0:
+            raise ValueError(f"spare must be a count >= 0, got spare={self.spare}")
+        if self.ends == "open" and (self.grad_h or self.switch):
+            raise ValueError("ends='open' covers neither grad_h nor a viscosity switch")
         if self.energy_form not in ENERGY_FORMS:
             raise ValueError(f"energy_form must be one of {ENERGY_FORMS}, got {self.energy_form!r}")
         if self.layout not in LAYOUTS:
@@ -227,10 +246,10 @@ class ShockTube:
                     f"a wall needs layout='centred' (the last particle half a spacing from "
                     f"the wall at x = 0), got layout={self.layout!r}"
                 )
-            if self.ends != "free":
+            if self.ends == "fixed":
                 raise ValueError(
-                    f"a wall needs ends='free' (the gas streams away from the left end, "
-                    f"a frozen layer there would tear from it), got ends={self.ends!r}"
+                    f"a wall needs ends='free' or 'open' (the gas streams away from the left "
+                    f"end, a frozen layer there would tear from it), got ends={self.ends!r}"
                 )
             if not (math.isfinite(self.wall_d) and self.wall_d >= 0):
                 raise ValueError(f"wall_d must be >= 0, got wall_d={self.wall_d}")
@@ -348,6 +367,21 @@ DEFAULT = ADAPTIVE.replace(layout="centred", cfl=0.5)
 PRESETS: dict[str, ShockTube] = {"default": DEFAULT, "book": BOOK, "adaptive": ADAPTIVE}
 
 
+def spare_for(cfg: ShockTube) -> int:
+    """Spare slots for open ends: at each, 1.25 x the particles that the exact solution's
+    largest mass flux |rho u| (over its whole self-similar profile) carries in by t_end, at
+    the lighter particle's mass; and 16 more."""
+    left, right = cfg.riemann()
+    speeds = [abs(s[1]) + (cfg.gamma * s[2] / s[0]) ** 0.5 for s in (left, right)]
+    xi = np.linspace(-1.0, 1.0, 4001) * 2.0 * max(speeds)  # every wave, at t = 1
+    ex = exact.sample(xi, 1.0, exact.State(*left), exact.State(*right), cfg.gamma)
+    flux = float(np.max(np.abs(np.asarray(ex["rho"]) * np.asarray(ex["u"]))))
+    nl, nr = cfg.counts()
+    m = min(left[0] * cfg.length / nl, right[0] * cfg.length / nr if nr else math.inf)
+    ends = 1 if cfg.wall != "none" else 2
+    return ends * math.ceil(1.25 * flux * cfg.t_end / m) + 16
+
+
 def _side_positions(n: int, lo: float, dx: float) -> np.ndarray:
     return lo + dx * np.arange(n)
 
@@ -398,6 +432,34 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         mass = [mass[0]] + mass + [mass[1]]
         mobile = [np.zeros(kl, bool)] + mobile + [np.zeros(kr, bool)]
         kind = [np.full(kl, FLUID)] + kind + [np.full(kr, FLUID)]
+    openings = None
+    if cfg.ends == "open":  # buffers continue the lattices outwards (none beside a wall),
+        # each 1.5 supports of its side's h deep
+        def layers(dx):
+            return math.ceil(1.5 * kern.support * (cfg.h or cfg.eta * dx) / dx)
+
+        kl, kr = layers(dxl), 0 if walls is not None else layers(dxr)
+        lo, hi = x[0][0] - 0.5 * dxl, x[1][-1] + 0.5 * dxr  # the planes: the cells' ends
+        far = cfg.open_condition == "characteristic"
+        ends = [OpenEnd(axis=0, position=lo, side=1, depth=kl * dxl, far=cfg.left if far else None)]
+        if kr:
+            ends.append(OpenEnd(axis=0, position=hi, side=-1, depth=kr * dxr,
+                                far=cfg.right if far else None))  # fmt: skip
+        n_spare = cfg.spare if cfg.spare is not None else spare_for(cfg)
+        reach = 2.0 * kern.support * h_max
+        openings = Openings(ends=tuple(ends), park=L + 10.0 * width + reach, gap=4.0 * reach)
+        x = [x[0][0] - dxl * np.arange(kl, 0, -1)] + x + [x[1][-1] + dxr * np.arange(1, kr + 1)]
+        x.append(openings.parked_np(n_spare, 1)[:, 0])
+        state = [state[0]] + state + [state[1], state[0]]
+        count = [kl] + count + [kr, n_spare]
+        mass = [mass[0]] + mass + [mass[1], mass[0]]
+        mobile = [np.zeros(kl, bool)] + mobile + [np.zeros(kr, bool), np.zeros(n_spare, bool)]
+        kind = [np.full(kl, BUFFER)] + kind + [np.full(kr, BUFFER), np.full(n_spare, SPARE)]
+        if walls is not None:  # the wall particles last (Particles.validate)
+            order = [0, 1, 3, 4, 2]  # left buffer, gas, (empty) right buffer, spare, wall
+            x, state, count, mass, mobile, kind = (
+                [a[i] for i in order] for a in (x, state, count, mass, mobile, kind)
+            )
     xs = np.concatenate(x)
     rho = np.concatenate([np.full(n, s[0]) for n, s in zip(count, state, strict=True)])
     u = np.concatenate([np.full(n, s[1]) for n, s in zip(count, state, strict=True)])
@@ -434,6 +496,7 @@ def build(cfg: ShockTube) -> tuple[Scene, Particles, Params]:
         dt=cfg.dt,
         cfl=cfg.cfl,
         walls=walls,
+        openings=openings,
         # row blocks keep a block's pair arrays in cache (integrate.blocked): at 51 200
         # particles (default scheme, one core) 29.1 against 36-40 ms per step
         block_rows=1024,
@@ -508,8 +571,10 @@ def run(
     the first call of each new executable, so ``wall_s`` is the steady time (``warmup_s``
     the discarded calls; see ``integrate.run``).
 
-    Returns a dict with ``n_particles`` (mobile), ``n_boundary``, ``steps``, ``t_end``,
-    ``compile_s``, ``wall_s``, ``l1`` ({rho, v, p, e}), the conservation drifts and, with
+    Returns a dict with ``n_particles`` (mobile), ``n_boundary`` (fixed, wall and buffer
+    particles), ``steps``, ``t_end``, ``compile_s``, ``wall_s``, ``l1`` ({rho, v, p, e}),
+    the energy drift (None with open ends), what came in and went out through open ends
+    (``spawned``, ``removed``; ``n_spare`` slots left) and, with
     ``out``, the paths written (``animate`` adds a GIF of the frames).  The final frame is
     under the key ``"final"`` (numpy arrays).
     """
@@ -540,11 +605,12 @@ def run(
     )
     first, final = res.frames[0], res.frames[-1]
     mob = final["mobile"]
+    kind = final["kind"]
 
-    e0, e1 = (integrate.total_energy(f["m"], f["v"], f["e"], mob) for f in (first, final))
+    e0, e1 = (integrate.total_energy(f["m"], f["v"], f["e"], f["mobile"]) for f in (first, final))
     summary = {
         "n_particles": int(mob.sum()),
-        "n_boundary": int((~mob).sum()),
+        "n_boundary": int(np.sum(~mob & (kind != SPARE))),
         "backend": res.backend,
         "steps": res.steps,
         "t_end": final["t"],
@@ -554,10 +620,14 @@ def run(
         "wall_s": res.wall_s,
         "total_s": time.perf_counter() - t0,
         "l1": l1_errors(cfg, final),
-        "energy_drift": abs(e1 - e0) / abs(e0),
+        # through open ends energy flows in and out: no drift to measure
+        "energy_drift": None if cfg.ends == "open" else abs(e1 - e0) / abs(e0),
         "reallocations": res.reallocations,
         "crossed": res.crossed,
         "leaked": res.leaked,
+        "spawned": res.spawned,
+        "removed": res.removed,
+        "n_spare": int(np.sum(kind == SPARE)),
         "courant_max": res.courant_max,
         "min_rho": float(min(f["rho"][f["mobile"]].min() for f in res.frames)),
         "min_e": float(min(f["e"][f["mobile"]].min() for f in res.frames)),
