@@ -164,8 +164,8 @@ def _add_shock_tube_options(p: argparse.ArgumentParser) -> None:
         choices=("free", "fixed", "open"),  # shock_tube.ENDS (imported lazily)
         help="tube ends: free, fixed layers, or open (the gas flows in and out, the waves leave)",
     )
-    p.add_argument("--spare", type=int, help="spare slots for open ends (default: sized by "
-                   "the exact solution's mass flux)")  # fmt: skip
+    p.add_argument("--spare", type=int, help="spare slots for open ends (default: 1.25 x what "
+                   "the exact solution brings in, and 16)")  # fmt: skip
     p.add_argument(
         "--open-condition",
         choices=("characteristic", "zero-gradient"),  # shock_tube.OPEN_CONDITIONS

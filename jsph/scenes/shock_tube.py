@@ -73,8 +73,8 @@ class ShockTube:
         wide enough to fill the kernel support, so the ends do not expand (and reflect
         what reaches them), or ``"open"``: a buffer as deep beyond each end through which
         the gas flows in and out and the waves leave (``jsph.openings``; the buffer takes
-        the gas's state beside the end), on a pool of ``spare`` slots (None: as many as the
-        exact solution's mass flux can bring in by ``t_end``, and 16 more).  The buffer
+        the gas's state beside the end), on a pool of ``spare`` slots (None: 1.25 x what the
+        exact solution brings in through the ends by ``t_end``, and 16 more).  The buffer
         holds the characteristic state against the initial state beyond each end
         (``open_condition="characteristic"``: a rarefaction leaves exactly, a shock nearly)
         or the gas's beside the end (``"zero-gradient"``).
@@ -368,18 +368,20 @@ PRESETS: dict[str, ShockTube] = {"default": DEFAULT, "book": BOOK, "adaptive": A
 
 
 def spare_for(cfg: ShockTube) -> int:
-    """Spare slots for open ends: at each, 1.25 x the particles that the exact solution's
-    largest mass flux |rho u| (over its whole self-similar profile) carries in by t_end, at
-    the lighter particle's mass; and 16 more."""
+    """Spare slots for open ends: 1.25 x the particles that the exact solution carries in
+    through the ends by t_end (its mass flux at each end, max(+-rho u, 0), integrated over
+    200 times), at the lighter particle's mass; and 16 more."""
     left, right = cfg.riemann()
-    speeds = [abs(s[1]) + (cfg.gamma * s[2] / s[0]) ** 0.5 for s in (left, right)]
-    xi = np.linspace(-1.0, 1.0, 4001) * 2.0 * max(speeds)  # every wave, at t = 1
-    ex = exact.sample(xi, 1.0, exact.State(*left), exact.State(*right), cfg.gamma)
-    flux = float(np.max(np.abs(np.asarray(ex["rho"]) * np.asarray(ex["u"]))))
+    ts = (np.arange(200) + 0.5) * cfg.t_end / 200
+    ends = [(-cfg.length, 1.0)] + ([] if cfg.wall != "none" else [(cfg.length, -1.0)])
+    mass_in = 0.0
+    for x_end, inward in ends:  # self-similar: the state at (x, t) is the one at (x / t, 1)
+        ex = exact.sample(x_end / ts, 1.0, exact.State(*left), exact.State(*right), cfg.gamma)
+        flux = np.asarray(ex["rho"]) * np.asarray(ex["u"]) * inward
+        mass_in += float(np.sum(np.maximum(flux, 0.0))) * cfg.t_end / len(ts)
     nl, nr = cfg.counts()
     m = min(left[0] * cfg.length / nl, right[0] * cfg.length / nr if nr else math.inf)
-    ends = 1 if cfg.wall != "none" else 2
-    return ends * math.ceil(1.25 * flux * cfg.t_end / m) + 16
+    return math.ceil(1.25 * mass_in / m) + 16
 
 
 def _side_positions(n: int, lo: float, dx: float) -> np.ndarray:
