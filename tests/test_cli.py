@@ -165,8 +165,10 @@ def test_compilation_cache_serves_a_second_process(tmp_path):
     """With the disk cache on, a second fresh process reads its compiles from it (with
     JAX_LOG_COMPILES JAX logs each cache hit; a comparison of compile times, the test before,
     failed on a loaded machine)."""
-    env = {**os.environ, "JSPH_CACHE": "on", "JSPH_CACHE_DIR": str(tmp_path / "xla"),
-           "JAX_LOG_COMPILES": "1"}  # fmt: skip
+    # users' XLA flags, not the tests' (tests/conftest.py): compiled as the tests compile,
+    # the book's programs took under the cache's 0.5 s and none was kept
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env.update(JSPH_CACHE="on", JSPH_CACHE_DIR=str(tmp_path / "xla"), JAX_LOG_COMPILES="1")
     runs, hits = [], []
     for _ in range(2):
         r = subprocess.run(

@@ -176,11 +176,14 @@ def test_overflow_reallocates_and_matches():
 
 @pytest.mark.slow
 def test_convergence_default():
-    """L1(rho) falls at every doubling of the particle count (same 4:1 spacing ratio)."""
-    l1 = [st.run(st.DEFAULT.replace(resolution=k))["l1"]["rho"] for k in (1, 2, 4, 8)]
+    """L1(rho) falls at every doubling of the particle count (same 4:1 spacing ratio), at
+    an observed order above 0.7 over two doublings (measured 0.77: L1 rho 0.00206, 0.00105,
+    0.00070 at 400, 800, 1 600 particles; the 3 200 of the convergence table, 0.75 of this
+    test's time, are left to it, docs/shock-tube.md)."""
+    l1 = [st.run(st.DEFAULT.replace(resolution=k))["l1"]["rho"] for k in (1, 2, 4)]
     for coarse, fine in zip(l1, l1[1:], strict=False):
         assert fine < coarse
-    order = math.log2(l1[0] / l1[-1]) / 3
+    order = math.log2(l1[0] / l1[-1]) / 2
     assert order > 0.7, (l1, order)
 
 
