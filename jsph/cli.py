@@ -368,7 +368,8 @@ def cmd_shock_tube(args: argparse.Namespace, cfg=None) -> int:
     scheme = names.get(cfg, "custom")
     print(
         f"shock tube ({scheme} scheme, {res['backend']} backend): {res['n_particles']} particles"
-        f" (+{res['n_boundary']} fixed), {res['steps']} steps to t = {res['t_end']:.4g};"
+        f" (+{res['n_boundary']} {'in buffers' if cfg.ends == 'open' else 'fixed'}),"
+        f" {res['steps']} steps to t = {res['t_end']:.4g};"
         f" compile {res['compile_s']:.2f} s, run {res['wall_s']:.3f} s",
         file=out,
     )
