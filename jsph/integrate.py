@@ -24,7 +24,7 @@ from . import boundaries as bd
 from . import native, physics
 from . import neighbours as nb
 from . import openings as op
-from .eos import Phases
+from .eos import IdealGas, Phases
 from .scene import Scene
 from .state import Params, Particles
 
@@ -306,7 +306,7 @@ def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
       resolution (h_ab ~ h_a; with the wall's own, finer or coarser, h the kernel sums near
       the wall lose or gain weight).
     * A buffer particle of an open end takes the fluid's velocity as its own, or the end's
-      prescribed velocity or pressure (``openings.prescribed``), and enters the fluid with
+      prescribed velocity or pressure (``openings.buffer_state``), and enters the fluid with
       the mass it has then.
 
     A particle with no fluid in reach keeps its state.
@@ -359,10 +359,11 @@ def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
     e = jnp.where(got, e_w, p.e)
     rho = jnp.where(got, eos.density(p_w, e), p.rho)
     if buffer is not None:  # the ends' conditions on the fluid's extrapolated state
-        gamma = getattr(scene.eos, "gamma", None)
+        gas = isinstance(scene.eos, IdealGas)  # (Cole's EOS has a gamma too)
+        gamma = scene.eos.gamma if gas else None
         r_b, v_b, p_b = op.buffer_state(scene.openings, p, rho, v_w, p_w, gamma)
         b = buffer & got
-        if gamma is not None:  # an ideal gas: e from rho and p; else barotropic, rho from p
+        if gas:  # e from rho and p; else barotropic, rho from p
             e = jnp.where(b, eos.energy(r_b, p_b), e)
             rho = jnp.where(b, r_b, rho)
         else:

@@ -14,7 +14,7 @@ from jsph.boundaries import BUFFER, FLUID, SPARE
 from jsph.eos import Cole
 from jsph.scene import Scene
 from jsph.scenes import shock_tube as st
-from jsph.state import Particles
+from jsph.state import Params, Particles
 
 ENDS = op.Openings(
     ends=(op.OpenEnd(axis=0, position=0.0, side=1, depth=0.3),
@@ -173,3 +173,27 @@ def test_cli_open_ends_json(capsys):
     assert res["config"]["ends"] == "open" and res["config"]["open_condition"] == "characteristic"
     assert cli.main(["shock-tube", "--ends", "open", "--spare", "-1", "--quiet"]) == 2
     assert "spare must be a count >= 0" in capsys.readouterr().err
+
+
+def test_a_velocity_inlet_of_water_imposes_its_velocity_and_keeps_the_pressure_the_waters():
+    """A barotropic fluid (Cole's EOS, which has a gamma of its own) at an inlet with an
+    imposed velocity: the buffer moves at that velocity, its pressure is the water's beside
+    the plane (within the range of the water in reach) and its density follows from the
+    EOS at that pressure."""
+    eos = Cole(rho0=1000.0, c0=10.0)
+    dx, n_fluid, n_buf = 0.01, 40, 4
+    inlet = op.OpenEnd(axis=0, position=0.0, side=1, depth=n_buf * dx, velocity=(0.3,))
+    scene = Scene(dim=1, eos=eos, energy=False, density="continuity", viscosity=False,
+                  openings=op.Openings(ends=(inlet,), park=10.0, gap=1.0))  # fmt: skip
+    x = np.concatenate([(np.arange(n_fluid) + 0.5) * dx, -(np.arange(n_buf) + 0.5) * dx])
+    kind = np.r_[np.full(n_fluid, FLUID), np.full(n_buf, BUFFER)]
+    rho = 1000.0 * (1 + 1e-3 * x / x.max())  # a gentle gradient: p grows with x
+    p = Particles.create(x=x[:, None], v=np.zeros((len(x), 1)), rho=rho, e=np.zeros(len(x)),
+                         m=rho * dx, h=np.full(len(x), 1.3 * dx), mobile=kind == FLUID,
+                         kind=kind)  # fmt: skip
+    q = integrate.initial_carry(scene, integrate.sorted_search(scene), p, Params(), 1.0).particles
+    buf = np.asarray(q.kind) == BUFFER
+    np.testing.assert_allclose(np.asarray(q.v)[buf, 0], 0.3)
+    pres = np.asarray(eos.pressure(q.rho))
+    reach = np.asarray(eos.pressure(jnp.asarray(rho[:4])))  # the water within 2.6 dx
+    assert np.all((pres[buf] >= reach.min() - 1e-9) & (pres[buf] <= reach.max() + 1e-9))
