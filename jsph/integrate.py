@@ -339,6 +339,7 @@ def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
     got = target & (den > 0)
     p_w = p_w + lift
     if buffer is not None:
+        end = op.buffer_ends(scene.openings, p)
         # a buffer deeper than the fluid's reach: the values of the buffer in reach that has
         # them (zero gradient all through), and beyond that the mean of its end's (else it
         # would keep a stale state and stand still while the rest of an inlet's buffer
@@ -354,14 +355,14 @@ def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
         fill = miss & (den2 > 0)
         p_w, e_w, v_w, h_w = (pick(fill, b, a) for a, b in zip(pairs_w, more, strict=True))
         have = got | fill  # and deeper still: the mean of the end's buffer that has them
-        (p_w, e_w, v_w, h_w), got = op.end_means(scene.openings, p, have, (p_w, e_w, v_w, h_w))
+        (p_w, e_w, v_w, h_w), got = op.end_means(scene.openings, end, have, (p_w, e_w, v_w, h_w))
     v, va = p.v, p.v
     e = jnp.where(got, e_w, p.e)
     rho = jnp.where(got, eos.density(p_w, e), p.rho)
     if buffer is not None:  # the ends' conditions on the fluid's extrapolated state
         gas = isinstance(scene.eos, IdealGas)  # (Cole's EOS has a gamma too)
         gamma = scene.eos.gamma if gas else None
-        r_b, v_b, p_b = op.buffer_state(scene.openings, p, rho, v_w, p_w, gamma)
+        r_b, v_b, p_b = op.buffer_state(scene.openings, end, rho, v_w, p_w, gamma)
         b = buffer & got
         if gas:  # e from rho and p; else barotropic, rho from p
             e = jnp.where(b, eos.energy(r_b, p_b), e)

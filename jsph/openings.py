@@ -42,6 +42,7 @@ __all__ = [
     "Openings",
     "transfer",
     "buffer_state",
+    "buffer_ends",
     "characteristic",
     "end_means",
     "region",
@@ -123,25 +124,31 @@ def region(openings: Openings, x: Array) -> tuple[Array, Array, Array]:
     return inside, gone, jnp.argmin(d, axis=0)
 
 
-def end_means(openings: Openings, p: Particles, have: Array, values: tuple) -> tuple:
+def buffer_ends(openings: Openings, p: Particles) -> Array:
+    """Per particle, the index of the end whose buffer holds it (the plane nearest it), or
+    the number of ends for a particle in no buffer."""
+    _, _, near = region(openings, p.x)
+    return jnp.where(p.kind == BUFFER, near, len(openings.ends))
+
+
+def end_means(openings: Openings, end: Array, have: Array, values: tuple) -> tuple:
     """Each field's mean over the buffer particles of each end that ``have`` a value, given
     to its buffer particles that do not (those out of reach of the fluid and of the buffer
     that has values: the deep part of a buffer beside compressed gas, whose h is short).
-    An end with no particle that has a value leaves its values as they are.
+    An end with no particle that has a value leaves its values as they are; ``end`` is
+    ``buffer_ends``.
 
     Returns the fields and the particles given a value (as ``have``, and those filled)."""
-    buffer = p.kind == BUFFER
-    _, _, near = region(openings, p.x)
     n_ends = len(openings.ends)
-    src = jnp.where(buffer & have, near, n_ends)  # n_ends: not counted
-    count = jax.ops.segment_sum(jnp.ones_like(src, dtype=p.x.dtype), src, n_ends + 1)[:n_ends]
-    fill = buffer & ~have & (count[near] > 0)
+    src = jnp.where(have, end, n_ends)  # n_ends: not counted
+    count = jax.ops.segment_sum(jnp.ones(src.shape, values[0].dtype), src, n_ends + 1)
+    fill = (end < n_ends) & ~have & (count[end] > 0)
     out = []
     for f in values:
-        total = jax.ops.segment_sum(f, src, n_ends + 1)[:n_ends]
+        total = jax.ops.segment_sum(f, src, n_ends + 1)
         shape = (-1,) + (1,) * (f.ndim - 1)
         mean = total / jnp.maximum(count, 1.0).reshape(shape)
-        out.append(jnp.where(fill.reshape(shape), mean[near], f))
+        out.append(jnp.where(fill.reshape(shape), mean[end], f))
     return tuple(out), have | fill
 
 
@@ -188,16 +195,14 @@ def characteristic(end: OpenEnd, gamma: float, rho: Array, v: Array, p: Array):
     return rho_new, v_new, s * rho_new**gamma
 
 
-def buffer_state(openings: Openings, p: Particles, rho: Array, v: Array, pres: Array,
+def buffer_state(openings: Openings, end: Array, rho: Array, v: Array, pres: Array,
                  gamma: float | None) -> tuple[Array, Array, Array]:  # fmt: skip
     """The buffer's density, velocity and pressure from the fluid's extrapolated ones: each
     end's ``characteristic`` state where it has a far state, then its imposed velocity and
-    pressure (the fluid's values elsewhere; ``gamma``: the ideal gas's, None for another
-    EOS, which takes no far state)."""
-    buffer = p.kind == BUFFER
-    _, _, near = region(openings, p.x)
+    pressure (the fluid's values elsewhere; ``end``: ``buffer_ends``; ``gamma``: the ideal
+    gas's, None for another EOS, which takes no far state)."""
     for k, e in enumerate(openings.ends):
-        mine = buffer & (near == k)
+        mine = end == k
         if e.far is not None:
             r_c, v_c, p_c = characteristic(e, gamma, rho, v, pres)
             rho = jnp.where(mine, r_c, rho)
