@@ -5,7 +5,8 @@ generalised walls, ``wall_lattice`` lays the wall particles around a box (the ga
 the tank), ``ghost_box_search`` sizes the search of a walled box (every water and two-phase
 box), ``check_water_terms`` validates the dissipation options of a water configuration, and
 ``interpenetrated`` counts the particles that crossed into another fluid (the two-phase
-scenes).  A scene imports these from here, never from a sibling scene.
+scenes), and ``pipe_lattice`` (on ``fcc``) and ``ring_lattice`` lay a pipe's fluid and wall
+particles (the pipe scenes).  A scene imports these from here, never from a sibling scene.
 """
 
 from __future__ import annotations
@@ -29,6 +30,9 @@ __all__ = [
     "wall_lattice",
     "water_box",
     "interpenetrated",
+    "fcc",
+    "pipe_lattice",
+    "ring_lattice",
 ]
 
 WATER_WALLS = ("ghost", "adami")
@@ -181,6 +185,75 @@ def water_box(
         nu=jnp.asarray(0.0 if nu is None else nu, dt_),
     )
     return scene, particles, params, search
+
+
+def fcc(lo, hi, a: float, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Face-centred-cubic lattice points (cube side a, 4 points per cube) inside [lo, hi)."""
+    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    lo, hi, origin = (np.asarray(v, float) for v in (lo, hi, origin))
+    k0 = np.floor((lo - origin) / a) - 1
+    k1 = np.ceil((hi - origin) / a) + 1
+    grid = np.stack(
+        np.meshgrid(*[np.arange(k0[d], k1[d]) for d in range(3)], indexing="ij"), -1
+    ).reshape(-1, 1, 3)
+    p = ((grid + base[None]) * a).reshape(-1, 3) + origin
+    return p[np.all((p >= lo) & (p < hi), axis=1)]
+
+
+def pipe_lattice(z0, z1, s, radius, depth, origin_z) -> tuple[np.ndarray, np.ndarray]:
+    """Fluid and wall points of a pipe of ``radius`` along z, z in [z0, z1), on an FCC lattice
+    of spacing ``s`` (one point per s^3) with a lattice plane at ``origin_z``.
+
+    In each lattice plane (FCC planes are a/2 apart and hold 2 points per a^2) the points
+    nearest the axis are fluid, exactly as many as fill the disc pi R^2 at that density
+    (so the fluid's mean density is the prescribed one even when the pipe is a few spacings
+    across); the next ones out to R + depth are wall points.
+    """
+    a = s * 4 ** (1 / 3)  # cube side: 4 points per a^3 = s^3 per point
+    r_out = radius + depth + a
+    pts = fcc([-r_out, -r_out, z0], [r_out, r_out, z1], a, origin=(-a / 4, -a / 4, origin_z))
+    r = np.hypot(pts[:, 0], pts[:, 1])
+    per_plane = int(round(np.pi * radius**2 / (a * a / 2)))
+    layer = np.round((pts[:, 2] - origin_z) / (a / 2)).astype(int)
+    fluid, wall = [], []
+    for k in np.unique(layer):
+        idx = np.nonzero(layer == k)[0]
+        idx = idx[np.argsort(r[idx], kind="stable")]
+        f = pts[idx[:per_plane]].copy()
+        # the last few may lie a fraction of a spacing beyond r = R: mirror them inside
+        rf = np.hypot(f[:, 0], f[:, 1])
+        out = rf >= radius
+        f[out, :2] *= ((2 * radius - rf[out]) / rf[out] * (1 - 1e-9))[:, None]
+        fluid.append(f)
+        rest = idx[per_plane:]
+        wall.append(pts[rest[r[rest] < radius + depth]])
+    return np.concatenate(fluid), np.concatenate(wall)
+
+
+def ring_lattice(z0: float, z1: float, s: float, radius: float, depth: float):
+    """Fluid and wall points of a pipe of ``radius`` along z, z in [z0, z1), on rings.
+
+    Planes stand every ``s`` along z (at z0 + s / 2 + k s); in each, ring k at radius
+    (k + 1/2) s holds round(2 pi r_k / s) points equally spaced (turned half a gap from
+    plane to plane), the rings inside r = R fluid, those out to R + ``depth`` wall.  So
+    the fluid fills the disc with the wall surface on r = R, between the last fluid ring
+    and the first wall ring (``radius`` a whole number of spacings), as a plane wall's
+    lattice does.  Returns the fluid points, the wall points, and each point's volume
+    (its ring's share of the annulus, 2 pi r_k s^2 / N_k): one list per group.
+    """
+    zs = z0 + s * (0.5 + np.arange(int(round((z1 - z0) / s))))
+    rings = (np.arange(int(np.ceil((radius + depth) / s - 0.5))) + 0.5) * s
+    groups = {True: ([], []), False: ([], [])}
+    for j, z in enumerate(zs):
+        for r in rings:
+            n = max(int(round(2 * np.pi * r / s)), 3)
+            phi = 2 * np.pi * (np.arange(n) + 0.5 * (j % 2)) / n
+            pts = np.stack([r * np.cos(phi), r * np.sin(phi), np.full(n, z)], -1)
+            pts_, vol = groups[r < radius]
+            pts_.append(pts)
+            vol.append(np.full(n, 2 * np.pi * r * s * s / n))
+    (fx, fv), (wx, wv) = groups[True], groups[False]
+    return np.concatenate(fx), np.concatenate(wx), np.concatenate(fv), np.concatenate(wv)
 
 
 def interpenetrated(x: np.ndarray, phase: np.ndarray, radius: float, share: float = 0.75) -> int:

@@ -40,6 +40,7 @@ from ..eos import IdealGas
 from ..scene import Scene
 from ..state import Params, Particles
 from . import shock_tube as st
+from .common import pipe_lattice
 
 __all__ = [
     "PipeShockTube",
@@ -47,7 +48,6 @@ __all__ = [
     "build",
     "run",
     "from_dict",
-    "fcc",
     "reference_1d",
     "core_mask",
     "frame_fields",
@@ -209,48 +209,6 @@ class PipeShockTube:
         return set(self.boundary.split("+"))
 
 
-def fcc(lo, hi, a: float, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Face-centred-cubic lattice points (cube side a, 4 points per cube) inside [lo, hi)."""
-    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
-    lo, hi, origin = (np.asarray(v, float) for v in (lo, hi, origin))
-    k0 = np.floor((lo - origin) / a) - 1
-    k1 = np.ceil((hi - origin) / a) + 1
-    grid = np.stack(
-        np.meshgrid(*[np.arange(k0[d], k1[d]) for d in range(3)], indexing="ij"), -1
-    ).reshape(-1, 1, 3)
-    p = ((grid + base[None]) * a).reshape(-1, 3) + origin
-    return p[np.all((p >= lo) & (p < hi), axis=1)]
-
-
-def _side(z0, z1, s, radius, depth, origin_z) -> tuple[np.ndarray, np.ndarray]:
-    """Fluid and wall lattice points of one side, z in [z0, z1).
-
-    In each lattice plane (FCC planes are a/2 apart and hold 2 points per a^2) the points
-    nearest the axis are fluid, exactly as many as fill the disc pi R^2 at that density
-    (so the fluid's mean density is the prescribed one even when the pipe is a few spacings
-    across); the next ones out to R + depth are wall points.
-    """
-    a = s * 4 ** (1 / 3)  # cube side: 4 points per a^3 = s^3 per point
-    r_out = radius + depth + a
-    pts = fcc([-r_out, -r_out, z0], [r_out, r_out, z1], a, origin=(-a / 4, -a / 4, origin_z))
-    r = np.hypot(pts[:, 0], pts[:, 1])
-    per_plane = int(round(np.pi * radius**2 / (a * a / 2)))
-    layer = np.round((pts[:, 2] - origin_z) / (a / 2)).astype(int)
-    fluid, wall = [], []
-    for k in np.unique(layer):
-        idx = np.nonzero(layer == k)[0]
-        idx = idx[np.argsort(r[idx], kind="stable")]
-        f = pts[idx[:per_plane]].copy()
-        # the last few may lie a fraction of a spacing beyond r = R: mirror them inside
-        rf = np.hypot(f[:, 0], f[:, 1])
-        out = rf >= radius
-        f[out, :2] *= ((2 * radius - rf[out]) / rf[out] * (1 - 1e-9))[:, None]
-        fluid.append(f)
-        rest = idx[per_plane:]
-        wall.append(pts[rest[r[rest] < radius + depth]])
-    return np.concatenate(fluid), np.concatenate(wall)
-
-
 def build(cfg: PipeShockTube):
     """The Scene, Particles, Params and neighbour search of a pipe shock tube."""
     cfg.validate()
@@ -274,11 +232,11 @@ def build(cfg: PipeShockTube):
 
     def add(z0, z1, s, rho, p_gas, h, mobile, origin_z):
         depth = thick * (h if layered else s) if layered or "lj" in tr else 0.0
-        fluid, wall = _side(z0, z1, s, R, depth, origin_z)
+        fluid, wall = pipe_lattice(z0, z1, s, R, depth, origin_z)
         sw, inner = s, fluid  # the walls' lattice spacing, and its points inside r = R
         if fine and s != s_l:
             sw = s_l
-            inner, wall = _side(z0, z1, sw, R, depth, z_l)
+            inner, wall = pipe_lattice(z0, z1, sw, R, depth, z_l)
         e = p_gas / ((cfg.gamma - 1) * rho)
         # wall particles of this side's density and h on the walls' lattice: mass rho sw^3
         w = (rho, e, h, False, WALL, rho * sw**3)
