@@ -35,6 +35,7 @@ both as extra neighbour columns and never get rows of their own.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -91,11 +92,15 @@ class Plane:
 
 @dataclass(frozen=True)
 class Pipe:
-    """A circular pipe of ``radius`` along ``axis`` through ``center`` (the other two axes)."""
+    """A circular pipe of ``radius`` along ``axis`` through ``center`` (the other two axes).
+
+    ``no_slip``: generalised wall particles beyond it show the fluid -v (the wall holds the
+    fluid, ``wall_velocity``; its ghost images too), not the free-slip mirror."""
 
     radius: float
     axis: int = 2
     center: tuple[float, float] = (0.0, 0.0)
+    no_slip: bool = False
 
     def _radial(self, x):
         ax = [d for d in range(x.shape[-1]) if d != self.axis]
@@ -481,22 +486,75 @@ def lj_frequency(pairs_dx, pairs_r, pairs_dv, wall_pair, d_strength, r0, n1: int
     return jnp.sqrt(jnp.maximum(jnp.max(k, axis=1), 1e-300))
 
 
-def wall_velocity(walls: Walls, x: Array, v: Array) -> Array:
+def no_slip_distance(walls: Walls, x: Array) -> Array | None:
+    """Per point, the signed distance to the nearest no-slip surface (positive on the fluid
+    side; the smallest over the no-slip surfaces), or None when no surface is no-slip."""
+    d = [s.distance(x) for s in walls.surfaces if not periodic(s) and s.no_slip]
+    return functools.reduce(jnp.minimum, d) if d else None
+
+
+def no_slip_moments(d: Array, v: Array) -> tuple[Array, ...]:
+    """The fluid's fields whose Shepard means ``no_slip_fit`` takes (d: each fluid particle's
+    distance from the nearest no-slip surface, clipped at 0; v its velocity):
+    d^2, d^3, d^4, v d, v d^2."""
+    d = jnp.maximum(d, 0.0)
+    d2 = d * d
+    return d2, d2 * d, d2 * d2, v * d[:, None], v * d2[:, None]
+
+
+def no_slip_fit(moments: tuple[Array, ...], depth: Array) -> Array:
+    """The fluid's velocity beside a no-slip wall at rest, continued through it: the
+    kernel-weighted least-squares fit v(d) = a d + b d^2 (vanishing on the surface, d = 0)
+    to the fluid in reach, evaluated at d = -``depth``:
+
+        [<d^2> <d^3>] [a]   [<v d>  ]
+        [<d^3> <d^4>] [b] = [<v d^2>],     v_w = -a depth + b depth^2,
+
+    the means <.> Shepard's (``no_slip_moments`` extrapolated).  Exact for the profile of a
+    developed laminar flow beside a wall (a parabola, Poiseuille's and Couette's), where
+    Adami's v_w = -<v> is not: that shows the fluid too little drag when the wall is a few
+    spacings deep, as the deepest wall particles see fluid nearer the wall than they are
+    deep (in the exact developed flow of a pipe 8 spacings across, the viscous force on
+    the ring beside the wall fell 23 % short of the pressure gradient with -<v>, 4.5 %
+    with this fit).  Where the fluid in reach spans too narrow a band of d for the quadratic
+    (determinant under 1 % of <d^2> <d^4>), the linear fit a = <v d> / <d^2>.
+
+    Args:
+        moments: the extrapolated (d^2, d^3, d^4, v d, v d^2), [M] and [M, dim].
+        depth: [M] each point's depth beyond the surface (>= 0).
+
+    Returns:
+        [M, dim] the velocities v_w.
+    """
+    m2, m3, m4, vd, vd2 = moments
+    det = m2 * m4 - m3 * m3
+    quad = det > 0.01 * m2 * m4
+    safe = jnp.where(quad, det, 1.0)[:, None]
+    a = jnp.where(quad[:, None], (vd * m4[:, None] - vd2 * m3[:, None]) / safe,
+                  vd / jnp.maximum(m2, 1e-300)[:, None])  # fmt: skip
+    b = jnp.where(quad[:, None], (vd2 * m2[:, None] - vd * m3[:, None]) / safe, 0.0)
+    dw = depth[:, None]
+    return -a * dw + b * dw * dw
+
+
+def wall_velocity(walls: Walls, x: Array, v: Array, moments: tuple | None = None) -> Array:
     """The velocity a generalised wall particle at ``x`` shows the fluid in the viscous
-    terms, from the fluid's extrapolated velocity ``v`` (Adami et al. 2012, eq. 23, the wall
-    at rest): its mirror across each surface the particle lies beyond (free slip: the normal
-    part reversed, the tangential kept, as a ghost image's), or -v beyond a no-slip plane."""
+    terms, from the fluid's extrapolated velocity ``v`` (the wall at rest; Adami et al.
+    2012, eq. 23): its mirror across each surface the particle lies beyond (free slip: the
+    normal part reversed, the tangential kept, as a ghost image's), or beyond a no-slip
+    surface the fluid's velocity continued through the wall (``no_slip_fit`` of the
+    extrapolated ``moments``; None: Adami's -v)."""
     out = v
-    no_slip = jnp.zeros(x.shape[0], bool)
     for s in walls.surfaces:
-        if periodic(s):
+        if periodic(s) or s.no_slip:
             continue
         past = s.distance(x) < 0
-        if isinstance(s, Plane) and s.no_slip:
-            no_slip = no_slip | past
-        else:
-            out = jnp.where(past[:, None], _reflect(s, x, out)[1], out)
-    return jnp.where(no_slip[:, None], -v, out)
+        out = jnp.where(past[:, None], _reflect(s, x, out)[1], out)
+    d = no_slip_distance(walls, x)
+    if d is None:
+        return out
+    inner = -v if moments is None else no_slip_fit(moments, jnp.maximum(-d, 0.0))
+    return jnp.where((d < 0)[:, None], inner, out)
 
 
 def reflect_back(walls: Walls, x: Array, v: Array, fluid: Array) -> tuple[Array, Array, Array]:

@@ -335,7 +335,9 @@ def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
                                              kernel=scene.kernel, dim=scene.dim)  # fmt: skip
         return physics.wall_extrapolation(pairs, source, onto, values, p.rho, grav)
 
-    den, (p_w, e_w, v_w, h_w), lift = shepard(fluid, target, (pres, p.e, p.v, h), g)
+    slip_d = None if wall is None else bd.no_slip_distance(walls, p.x)
+    extra = () if slip_d is None else bd.no_slip_moments(slip_d, p.v)
+    den, (p_w, e_w, v_w, h_w, *fit), lift = shepard(fluid, target, (pres, p.e, p.v, h, *extra), g)
     got = target & (den > 0)
     p_w = p_w + lift
     if buffer is not None:
@@ -374,7 +376,7 @@ def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
     m = jnp.where(got, rho * (p.m / p.rho), p.m)  # at a fixed volume m / rho
     if wall is not None:
         w = wall & got
-        va = jnp.where(w[:, None], bd.wall_velocity(walls, p.x, v_w), va)
+        va = jnp.where(w[:, None], bd.wall_velocity(walls, p.x, v_w, tuple(fit) or None), va)
     q = p._replace(rho=rho, e=e, m=m, v=v)
     return q, va, jnp.where(got, jnp.minimum(h_w, h), h), jnp.where(got, h_w, h), target
 
