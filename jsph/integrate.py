@@ -194,7 +194,13 @@ def allocate(scene: Scene, search, p: Particles, extra: int = 0):
     rows = n_rows(scene, p)
     if scene.walls is not None and scene.walls.ghost:
         return bd.ghost_allocate(scene.walls, search, p.x, p.v, p.kind, radius, rows, extra)
-    return search.allocate(p.x, radius, extra_capacity=extra, rows=rows)
+    return search.allocate(p.x, radius, extra_capacity=extra, rows=rows, live=_live(scene, p))
+
+
+def _live(scene: Scene, p: Particles) -> Array | None:
+    """The points the 2D/3D search must place in its box: all but an open end's spare
+    slots, which wait outside it (None: all)."""
+    return None if scene.openings is None else p.kind != bd.SPARE
 
 
 def _columns(scene: Scene, search, p: Particles, nbrs, h: Array):
@@ -213,7 +219,7 @@ def _columns(scene: Scene, search, p: Particles, nbrs, h: Array):
         m_cols = jnp.concatenate([p.m, bd.image_mass(walls, p.x, p.m, src)])
         return nbrs, xa, va, (lambda a: bd.extend(a, src)), cols_v, m_cols
     else:
-        nbrs = search.update(p.x, nbrs, interaction_radius(scene, h))
+        nbrs = search.update(p.x, nbrs, interaction_radius(scene, h), live=_live(scene, p))
     return nbrs, p.x, p.v, (lambda a: a), (lambda v, velocity=True: v), p.m
 
 
@@ -364,7 +370,7 @@ def extrapolated_boundaries(scene: Scene, p: Particles, h: Array, idx: Array):
     if buffer is not None:  # the ends' conditions on the fluid's extrapolated state
         gas = isinstance(scene.eos, IdealGas)  # (Cole's EOS has a gamma too)
         gamma = scene.eos.gamma if gas else None
-        r_b, v_b, p_b = op.buffer_state(scene.openings, end, rho, v_w, p_w, gamma)
+        r_b, v_b, p_b = op.buffer_state(scene.openings, end, p.x, rho, v_w, p_w, gamma)
         b = buffer & got
         if gas:  # e from rho and p; else barotropic, rho from p
             e = jnp.where(b, eos.energy(r_b, p_b), e)
@@ -1310,7 +1316,7 @@ def regrow(scene: Scene, search, p: Particles, nbrs):
     try:
         if isinstance(nbrs, bd.GhostList):
             return bd.ghost_grow(scene.walls, search, p.x, p.v, nbrs, radius)
-        return search.grow(p.x, nbrs, radius)
+        return search.grow(p.x, nbrs, radius, live=_live(scene, p))
     except ValueError as err:
         raise SimulationError(str(err)) from None
 

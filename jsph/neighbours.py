@@ -468,8 +468,8 @@ class GridNeighbours:
             max_run=jnp.maximum(new.max_run, nbrs.max_run),
         )
 
-    def update(self, x: Array, nbrs: GridList, radius=None) -> GridList:
-        """Rebuild if stale (pure, ``lax.cond``).
+    def update(self, x: Array, nbrs: GridList, radius=None, live=None) -> GridList:
+        """Rebuild if stale (pure, ``lax.cond``; ``live`` unused, as in ``allocate``).
 
         A radius beyond ``r_cutoff`` marks the list overflowed: never silently truncated.
         """
@@ -592,6 +592,9 @@ class CellNeighbours:
         pairs otherwise, so a smaller box is refused).
     r_cutoff : the largest interaction radius; skin : extra search radius.
     capacity_multiplier : jax-md's room above the counts at allocation.
+    park_rows : points with rows may be empty too (an open end's spare slots, waiting
+        outside the box): every point, not only the image slots, has a site for when
+        ``live`` marks it empty.
     """
 
     lo: tuple[float, ...]
@@ -599,6 +602,7 @@ class CellNeighbours:
     r_cutoff: float
     skin: float = 0.0
     capacity_multiplier: float = 1.25
+    park_rows: bool = False
 
     def __post_init__(self):
         side = np.asarray(self.hi) - np.asarray(self.lo)
@@ -655,11 +659,16 @@ class CellNeighbours:
         hi = jnp.asarray(self.hi, x.dtype)
         live = jnp.ones(x.shape[0], bool) if live is None else jnp.asarray(live)
         outside = jnp.any(live & jnp.any((x < lo) | (x >= hi), axis=-1))
-        g = x.shape[0] - rows
+        start = self._first_site(x.shape[0], rows)
+        g = x.shape[0] - start
         if g:
             sites = jnp.asarray(self._sites(g)[0], x.dtype)
-            x = x.at[rows:].set(jnp.where(live[rows:, None], x[rows:], sites))
+            x = x.at[start:].set(jnp.where(live[start:, None], x[start:], sites))
         return x - lo, outside
+
+    def _first_site(self, n: int, rows: int) -> int:
+        """The first point with a site: 0 with ``park_rows``, else the first image slot."""
+        return 0 if self.park_rows else rows
 
     def _too_far(self, radius) -> Array:
         return jnp.max(jnp.asarray(radius)) > self.r_cutoff
@@ -686,7 +695,8 @@ class CellNeighbours:
                 f"point {i} at {xs[i].tolist()} is outside the jax-md search box "
                 f"lo={self.lo} hi={self.hi}"
             )
-        nl = self._fns(x.shape[0] - rows).allocate(y, extra_capacity=extra_capacity)
+        g = x.shape[0] - self._first_site(x.shape[0], rows)
+        nl = self._fns(g).allocate(y, extra_capacity=extra_capacity)
         return CellList(nl, nl.did_buffer_overflow != 0, jnp.asarray(0, jnp.int32), rows)
 
     def stale(self, x: Array, nbrs: CellList, radius=None, live=None) -> Array:
@@ -744,10 +754,11 @@ def check_search(kind: str) -> None:
         raise ValueError(f"search must be one of {', '.join(SEARCHES)}, got {kind!r}")
 
 
-def choose(search, kind: str = "grid"):
+def choose(search, kind: str = "grid", park_rows: bool = False):
     """The search of a 2D/3D scene as ``kind`` names it: ``"grid"`` keeps jsph's grid search
     (``GridNeighbours``), ``"jax-md"`` gives jax-md's cell list over the same box, cut-off
-    and skin (``CellNeighbours``).  A 1D search (sorting) has no jax-md counterpart."""
+    and skin (``CellNeighbours``; ``park_rows`` for a scene with open ends, whose spare
+    slots wait outside the box).  A 1D search (sorting) has no jax-md counterpart."""
     check_search(kind)
     if kind == "grid":
         return search
@@ -755,7 +766,7 @@ def choose(search, kind: str = "grid"):
         raise ValueError("search='jax-md' needs a 2D or 3D scene (jax-md has no 1D cell lists)")
     return CellNeighbours(
         lo=search.lo, hi=search.hi, r_cutoff=search.r_cutoff, skin=search.skin,
-        capacity_multiplier=search.capacity_multiplier,
+        capacity_multiplier=search.capacity_multiplier, park_rows=park_rows,
     )  # fmt: skip
 
 

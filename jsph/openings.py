@@ -58,7 +58,9 @@ class OpenEnd:
     characteristic condition (``characteristic``): the invariants that enter the fluid from
     that state, those that leave it from the fluid's.  ``velocity`` (one component per axis)
     or ``pressure``, when given, is imposed on the buffer in place of either (a velocity
-    inlet, a pressure outlet).
+    inlet, a pressure outlet).  With ``radius`` the imposed velocity is the mean of a
+    developed pipe flow along the end's axis through the origin: the buffer takes
+    2 velocity (1 - r^2 / R^2) at distance r from that line (0 beyond R).
     """
 
     axis: int
@@ -68,6 +70,7 @@ class OpenEnd:
     velocity: tuple[float, ...] | None = None
     pressure: float | None = None
     far: tuple[float, float, float] | None = None
+    radius: float | None = None
 
     def __post_init__(self):
         if self.side not in (1, -1):
@@ -76,6 +79,8 @@ class OpenEnd:
             raise ValueError(f"an open end's buffer depth must be positive, got {self.depth}")
         if self.pressure is not None and not self.pressure >= 0:
             raise ValueError(f"an open end's pressure must be >= 0, got {self.pressure}")
+        if self.radius is not None and not (self.radius > 0 and self.velocity is not None):
+            raise ValueError(f"an open end's radius must be > 0 with a velocity, got {self.radius}")
         if self.far is not None and not (len(self.far) == 3 and self.far[0] > 0 < self.far[2]):
             raise ValueError(f"an open end's far state needs rho > 0, u, p > 0, got {self.far}")
 
@@ -195,12 +200,13 @@ def characteristic(end: OpenEnd, gamma: float, rho: Array, v: Array, p: Array):
     return rho_new, v_new, s * rho_new**gamma
 
 
-def buffer_state(openings: Openings, end: Array, rho: Array, v: Array, pres: Array,
+def buffer_state(openings: Openings, end: Array, x: Array, rho: Array, v: Array, pres: Array,
                  gamma: float | None) -> tuple[Array, Array, Array]:  # fmt: skip
     """The buffer's density, velocity and pressure from the fluid's extrapolated ones: each
-    end's ``characteristic`` state where it has a far state, then its imposed velocity and
-    pressure (the fluid's values elsewhere; ``end``: ``buffer_ends``; ``gamma``: the ideal
-    gas's, None for another EOS, which takes no far state)."""
+    end's ``characteristic`` state where it has a far state, then its imposed velocity (at
+    the positions ``x``, for a developed profile) and pressure (the fluid's values
+    elsewhere; ``end``: ``buffer_ends``; ``gamma``: the ideal gas's, None for another EOS,
+    which takes no far state)."""
     for k, e in enumerate(openings.ends):
         mine = end == k
         if e.far is not None:
@@ -209,7 +215,12 @@ def buffer_state(openings: Openings, end: Array, rho: Array, v: Array, pres: Arr
             v = jnp.where(mine[:, None], v_c, v)
             pres = jnp.where(mine, p_c, pres)
         if e.velocity is not None:
-            v = jnp.where(mine[:, None], jnp.asarray(e.velocity, v.dtype), v)
+            given = jnp.broadcast_to(jnp.asarray(e.velocity, v.dtype), v.shape)
+            if e.radius is not None:  # the developed profile 2 U (1 - r^2 / R^2)
+                across = jnp.arange(x.shape[-1]) != e.axis
+                r2 = jnp.sum(jnp.where(across, x * x, 0.0), axis=-1) / e.radius**2
+                given = given * (2.0 * jnp.maximum(1.0 - r2, 0.0))[:, None]
+            v = jnp.where(mine[:, None], given, v)
         if e.pressure is not None:
             pres = jnp.where(mine, jnp.asarray(e.pressure, pres.dtype), pres)
     return rho, v, pres
