@@ -1085,6 +1085,36 @@ def cmd_channel(args: argparse.Namespace, cfg=None) -> int:
     return 0
 
 
+def cmd_poiseuille(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
+    from .scenes import poiseuille
+
+    if cfg is None:
+        given = {k: getattr(args, k) for k in ("n", "re", "length", "t_end", "inlet")}
+        cfg = poiseuille.Poiseuille(
+            **{k: v for k, v in given.items() if v is not None}, dtype=dtype, **_search(args)
+        )
+    cfg.validate()
+    res = _with_progress(
+        args, "poiseuille", lambda bar: poiseuille.run(cfg, out=args.out, progress=bar)
+    )
+    lo, hi = res["window"]
+    print(
+        f"Hagen-Poiseuille pipe flow, Re {cfg.re:g}, {cfg.n} particles across: "
+        f"{res['n_particles']} particles, {res['steps']} steps to t = {cfg.t_end:g} R^2/nu; "
+        f"{res['s_per_step'] * 1e3:.1f} ms/step; {res['spawned']} came in, {res['removed']} "
+        f"went out, {res['crossed']} crossed the wall"
+    )
+    print(
+        f"developed flow on z in [{lo:.3g}, {hi:.3g}], {res['samples_averaged']} states "
+        f"averaged: profile L2 {100 * res['profile_l2']:.2f} %; -dp/dz {res['gradient']:.4g} "
+        f"against 8 nu G / R^2 = {res['gradient_exact']:.4g} "
+        f"({100 * res['gradient_error']:+.2f} %)"
+    )
+    _print_files_and_json(args, res)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -1234,6 +1264,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_channel)
+    p = sub.add_parser("poiseuille", help="3D pipe flow, velocity inlet to pressure outlet")
+    p.add_argument("--n", type=int, help="particles across the diameter, even (12)")
+    p.add_argument("--re", type=float, help="Reynolds number 2 R U / nu (10)")
+    p.add_argument("--length", type=float, help="pipe length; the diameter is 1 (3)")
+    p.add_argument("--t-end", type=float, help="end time in R^2 / nu (2)")
+    p.add_argument("--inlet", choices=("plug", "parabolic"), help="inlet profile (plug)")
+    _add_search_option(p)
+    _add_run_options(p)
+    p.set_defaults(func=cmd_poiseuille)
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
     p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
     p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")

@@ -79,7 +79,8 @@ def pytest_unconfigure(config):
 LONGEST_FIRST = (
     "test_notebooks.py", "test_calibrate.py", "test_boundaries.py", "test_native.py",
     "test_water.py", "test_family.py", "test_blocked.py", "test_two_phase.py", "test_blasts.py",
-    "test_failures.py", "test_openings.py", "test_cli.py", "test_search.py", "test_channel.py",
+    "test_failures.py", "test_openings.py", "test_poiseuille.py", "test_cli.py", "test_search.py",
+    "test_channel.py",
     "test_shock_tube.py", "test_bench.py", "test_paraview.py", "test_neighbours.py",
 )  # fmt: skip
 
