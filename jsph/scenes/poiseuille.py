@@ -97,7 +97,7 @@ class Poiseuille:
     frames: int = 21
     samples: int = 200
     window: tuple[float, float] | None = None
-    average: float = 0.25
+    average: float = 0.5
     delta: float | None = None
     density: str = "summation"
     eta: float = 1.3
@@ -296,7 +296,8 @@ def measure(cfg: Poiseuille, samples: list[dict]) -> dict:
       their ring's mean, over 2 U (the noise, not an error of the mean).
     * The pressure gradient: a least-squares line through the particles' pressures against
       z, against the exact 8 nu G / R^2 (G the mass flux measured in the window), and
-      against 8 nu rho0 U / R^2.
+      against 8 nu rho0 U / R^2.  ``gradient_error_sem``: the standard error of the mean
+      gradient over the exact one, from the means of 5 blocks of consecutive samples.
     """
     r, u, z, p, rho = (np.concatenate([s[k] for s in samples]) for k in ("r", "u", "z", "p", "rho"))
     flux = float(np.mean([s["flux"] for s in samples]))  # G = rho U through the window
@@ -319,6 +320,11 @@ def measure(cfg: Poiseuille, samples: list[dict]) -> dict:
     err, ue = l2(u_w)
     slope, _ = np.polyfit(z, p, 1)
     exact_flux = 8 * cfg.nu * flux / cfg.radius**2
+    # the mean's uncertainty: the spread of the means of 5 blocks of consecutive samples
+    # (the samples are correlated over the acoustic period, single ones are not independent)
+    each = np.asarray([-np.polyfit(s["z"], s["p"], 1)[0] for s in samples])
+    blocks = [b.mean() for b in np.array_split(each, 5) if len(b)]
+    sem = float(np.std(blocks, ddof=1) / np.sqrt(len(blocks))) if len(blocks) > 1 else float("nan")
     return {
         "window": [lo, hi],
         "profile_l2": err,
@@ -330,6 +336,7 @@ def measure(cfg: Poiseuille, samples: list[dict]) -> dict:
         "gradient": float(-slope),
         "gradient_exact": exact_flux,
         "gradient_error": float(-slope / exact_flux - 1),
+        "gradient_error_sem": sem / exact_flux,
         "gradient_exact_inlet": cfg.gradient,
         "gradient_error_inlet": float(-slope / cfg.gradient - 1),
         "profile": {
