@@ -535,28 +535,32 @@ def channel_figure(out, cfg, fr: dict, summary: dict, name: str = "channel") -> 
 
 
 def poiseuille_figure(out, runs: list[tuple], name: str = "poiseuille") -> Path:
-    """Pipe flow: each run's ring-mean velocity profile in the window against the exact
-    2 U_w (1 - r^2 / R^2), and the window's pressure gradient over time against the exact
-    8 nu G / R^2.  ``runs``: (label, config, summary) of ``scenes.poiseuille.run``."""
+    """Pipe flow: each run's ring-mean velocity profile in the window over its mean velocity
+    U_w, against the exact 2 (1 - r^2 / R^2), and the window's pressure gradient over time
+    against the exact 8 nu G / R^2.  ``runs``: (label, config, summary) of
+    ``scenes.poiseuille.run``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
+    rr = np.linspace(0, 1, 100)
+    ax[0].plot(rr, 2 * (1 - rr**2), "k-", lw=1, label="exact, 2 (1 - r²/R²)")
     for k, (label, cfg, s) in enumerate(runs):
         pr, col = s["profile"], f"C{k}"
-        rr = np.linspace(0, cfg.radius, 100)
-        if k == 0:
-            u_w = s["u_window"]
-            ax[0].plot(rr / cfg.radius, 2 * u_w * (1 - (rr / cfg.radius) ** 2) / cfg.u_mean,
-                       "k-", lw=1, label="exact, 2 U_w (1 - r²/R²)")  # fmt: skip
-        ax[0].plot(np.asarray(pr["r"]) / cfg.radius, np.asarray(pr["u"]) / cfg.u_mean, "o",
-                   ms=4, color=col,
+        rb = np.asarray(pr["r"]) / cfg.radius
+        ax[0].plot(rb, np.asarray(pr["u"]) / s["u_window"], "o", ms=4, color=col,
                    label=f"{label}: L2 {100 * s['profile_l2']:.1f} %")  # fmt: skip
+        # the exact profile's mean over the same particles, as the L2 compares them (a ring
+        # on a band's edge puts its particles' mean radius away from the band's centre)
+        same = "  exact, same particles" if k == 0 else None
+        ax[0].plot(rb, np.asarray(pr["u_exact"]) / s["u_window"], "o", ms=7, mfc="none",
+                   color=col, lw=0, label=same)  # fmt: skip
         h = s["history"]
         t = np.asarray([r["t"] for r in h]) / cfg.time_scale
         g = np.asarray([r["gradient"] for r in h]) / s["gradient_exact"]
         ax[1].plot(t, g, "-", lw=0.8, color=col,
                    label=f"{label}: mean {1 + s['gradient_error']:.3f}")  # fmt: skip
-    ax[0].set(xlabel="r / R", ylabel="u / U", title="axial velocity in the window")
+    ax[0].set(xlabel="r / R", ylabel="u / U_w  (U_w = G / rho, measured)",
+              title="axial velocity in the window")  # fmt: skip
     ax[0].legend(fontsize=7)
     ax[1].axhline(1.0, color="k", lw=1)
     ax[1].set(xlabel="t nu / R²", ylabel="-dp/dz over 8 nu G / R²", ylim=(-1, 3),
