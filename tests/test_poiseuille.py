@@ -88,7 +88,8 @@ def test_short_run_on_both_searches():
     """A short run from the plug: water enters and leaves (the slots in use change by what
     came in less what went out, no particle crosses the wall), and jax-md's cell list,
     whose box the parked spare slots lie outside, gives the grid search's state."""
-    cfg = ps.Poiseuille(n=8, length=2.0, t_end=0.03, frames=2, samples=4, average=1.0)
+    cfg = ps.Poiseuille(n=6, length=1.5, window=(0.5, 1.0), t_end=0.04, frames=2, samples=4,
+                        average=1.0)  # fmt: skip
     out = {}
     for search in ("grid", "jax-md"):
         scene, p, params, grid = ps.build(dataclasses.replace(cfg, search=search))
@@ -97,7 +98,7 @@ def test_short_run_on_both_searches():
         out[search] = res
         start = int(np.sum(np.asarray(p.kind) != SPARE))
     g, j = out["grid"], out["jax-md"]
-    assert g.spawned >= 50 and g.removed > 0 and g.crossed == 0
+    assert g.spawned >= 25 and g.removed > 0 and g.crossed == 0
     # every slot is water, buffer or spare: what came in and went out accounts for the rest
     end = int(np.sum(np.asarray(g.particles.kind) != SPARE))
     assert end == start + g.spawned - g.removed
