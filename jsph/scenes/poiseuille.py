@@ -273,16 +273,19 @@ def build(cfg: Poiseuille):
 
 
 def sample(cfg: Poiseuille, fr: dict) -> dict:
-    """What ``measure`` needs of a frame: the window's fluid particles' r, u_z, z, p, rho and
-    the window's mass flux sum m v_z / (pi R^2 (z1 - z0))."""
+    """What ``measure`` needs of a frame: the window's fluid particles' r, u_z, z, p, rho,
+    the window's mass flux sum m v_z / (pi R^2 (z1 - z0)), and its -dp/dz (a least-squares
+    line through the particles' pressures)."""
     lo, hi = cfg.measured
     z = fr["x"][:, 2]
     w = (fr["kind"] == FLUID) & (z >= lo) & (z < hi)
     x = fr["x"][w]
     flux = np.sum(fr["m"][w] * fr["v"][w, 2]) / (math.pi * cfg.radius**2 * (hi - lo))
+    p = fr["p"][w]
+    slope = np.polyfit(x[:, 2], p, 1)[0] if len(p) > 2 else float("nan")
     return {
         "t": fr["t"], "r": np.hypot(x[:, 0], x[:, 1]), "u": fr["v"][w, 2], "z": x[:, 2],
-        "p": fr["p"][w], "rho": fr["rho"][w], "flux": float(flux),
+        "p": p, "rho": fr["rho"][w], "flux": float(flux), "gradient": float(-slope),
     }  # fmt: skip
 
 
@@ -322,7 +325,7 @@ def measure(cfg: Poiseuille, samples: list[dict]) -> dict:
     exact_flux = 8 * cfg.nu * flux / cfg.radius**2
     # the mean's uncertainty: the spread of the means of 5 blocks of consecutive samples
     # (the samples are correlated over the acoustic period, single ones are not independent)
-    each = np.asarray([-np.polyfit(s["z"], s["p"], 1)[0] for s in samples])
+    each = np.asarray([s["gradient"] for s in samples])
     blocks = [b.mean() for b in np.array_split(each, 5) if len(b)]
     sem = float(np.std(blocks, ddof=1) / np.sqrt(len(blocks))) if len(blocks) > 1 else float("nan")
     return {
@@ -361,9 +364,8 @@ def run(cfg: Poiseuille = Poiseuille(), *, out=None, progress=None) -> dict:
 
     def on_frame(fr: dict, _state: dict) -> None:
         s = sample(cfg, fr)
-        slope = np.polyfit(s["z"], s["p"], 1)[0] if len(s["z"]) > 2 else float("nan")
         history.append({"t": s["t"], "u_window": s["flux"] / float(np.mean(s["rho"])),
-                        "u_max": float(np.max(s["u"])), "gradient": float(-slope)})  # fmt: skip
+                        "u_max": float(np.max(s["u"])), "gradient": s["gradient"]})  # fmt: skip
         if fr["t"] >= t_end * (1 - cfg.average) - 1e-12:
             taken.append(s)
         if len(history) % every == 1 or every == 1 or fr["t"] >= t_end * (1 - 1e-12):
