@@ -94,8 +94,9 @@ class Plane:
 class Pipe:
     """A circular pipe of ``radius`` along ``axis`` through ``center`` (the other two axes).
 
-    ``no_slip``: generalised wall particles beyond it show the fluid -v (the wall holds the
-    fluid, ``wall_velocity``; its ghost images too), not the free-slip mirror."""
+    ``no_slip``: the wall holds the fluid: generalised wall particles beyond it show the
+    fluid's velocity continued through the wall (``wall_velocity``), its ghost images -v,
+    not the free-slip mirror."""
 
     radius: float
     axis: int = 2
