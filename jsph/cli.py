@@ -1085,6 +1085,42 @@ def cmd_channel(args: argparse.Namespace, cfg=None) -> int:
     return 0
 
 
+def cmd_kelvin_helmholtz(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
+    from .scenes import kelvin_helmholtz as kh
+
+    if cfg is None:
+        names = ("mode", "n", "shear", "g", "sigma", "thickness", "reynolds", "t_end")
+        given = {k: getattr(args, k) for k in names if getattr(args, k) is not None}
+        if args.density_ratio is not None:
+            given["rho_heavy"] = args.density_ratio
+            given["rho_light"] = 1.0
+        cfg = kh.KelvinHelmholtz(**given, dtype=dtype, **_search(args))
+    cfg.validate()
+    res = _with_progress(
+        args, "kelvin-helmholtz", lambda bar: kh.run(cfg, out=args.out, progress=bar)
+    )
+    th, vs, fit = res["theory"], res["vortex_sheet"], res["fit"]
+    print(
+        f"shear layer {cfg.rho_heavy:g}:{cfg.rho_light:g}, dU = {cfg.shear:g}, g = {cfg.g:g}, "
+        f"mode {cfg.mode} (k d = {th['kd']:.3f}, k h = {th['kh']:.3f}): {res['n_particles']} "
+        f"particles, {res['steps']} steps to t = {res['t_end']:.3g}; "
+        f"{res['s_per_step'] * 1e3:.2f} ms/step; interpenetrated {res['interpenetrated']}"
+    )
+    if fit["growth"] is None:
+        print(f"growth rate: too few frames in the linear range ({fit['frames']})")
+    else:
+        print(
+            f"growth rate {fit['growth']:.4f} (halves {fit['halves'][0]:.3f}, "
+            f"{fit['halves'][1]:.3f}) against linear theory {th['growth']:.4f} for this "
+            f"profile: {100 * res['growth_error']:+.1f} %; the vortex sheet's "
+            f"{vs['growth']:.4f} (critical dU {vs['shear_critical']:.3g}); the wave drifted "
+            f"at {res['phase_speed']:+.3g} (0 in theory)"
+        )
+    _print_files_and_json(args, res)
+    return 0
+
+
 def cmd_poiseuille(args: argparse.Namespace, cfg=None) -> int:
     dtype = _precision(args) if cfg is None else _precision(cfg)
     from .scenes import poiseuille
@@ -1264,6 +1300,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_channel)
+    p = sub.add_parser("kelvin-helmholtz",
+                       help="a 2D shear layer's growth rate against linear theory")  # fmt: skip
+    p.add_argument("--mode", type=int, help="the seeded wave: k = 2 pi mode / length (1)")
+    p.add_argument("--n", type=int, help="particles across the height (64)")
+    p.add_argument("--density-ratio", type=float, help="heavy over light density (2)")
+    p.add_argument("--shear", type=float, help="the velocity jump dU (1)")
+    p.add_argument("--g", type=float, help="gravity (0)")
+    p.add_argument("--sigma", type=float, help="surface tension (0)")
+    p.add_argument("--thickness", type=float, help="the shear layer's d (0.0625)")
+    p.add_argument("--reynolds", type=float, help="dU length / nu (1e5)")
+    p.add_argument("--t-end", type=float, help="end time (3 e-foldings of the theory)")
+    _add_search_option(p)
+    _add_run_options(p)
+    p.set_defaults(func=cmd_kelvin_helmholtz)
     p = sub.add_parser("poiseuille", help="3D pipe flow, velocity inlet to pressure outlet")
     p.add_argument("--n", type=int, help="particles across the diameter, even (12)")
     p.add_argument("--re", type=float, help="Reynolds number 2 R U / nu (10)")

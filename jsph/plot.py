@@ -534,6 +534,50 @@ def channel_figure(out, cfg, fr: dict, summary: dict, name: str = "channel") -> 
     return path
 
 
+def kelvin_helmholtz_figure(out, cfg, frames: list[dict], summary: dict,
+                            name: str = "kelvin_helmholtz") -> Path:  # fmt: skip
+    """The shear layer's particles by phase at the start and the end (coloured by u), and
+    the seeded mode's amplitude |eta_k| against time on a log axis, with the slopes of the
+    layer's linear theory and of the vortex sheet drawn from the fit's first frame."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.4), constrained_layout=True)
+    for a, fr in zip(ax[:2], (frames[0], frames[-1]), strict=True):
+        x = fr["x"]
+        sc = a.scatter(x[:, 0], x[:, 1], c=fr["v"][:, 0], s=2, cmap="coolwarm", rasterized=True)
+        light = fr["phase"] == 1
+        edge = np.abs(x[:, 1] - cfg.depth) < 0.25 * cfg.height
+        a.plot(x[light & edge, 0], x[light & edge, 1], "k.", ms=0.6)
+        a.set(aspect="equal", xlim=(0, cfg.length), ylim=(0, cfg.height), xlabel="x",
+              ylabel="y", title=f"t = {fr['t']:.2f} (light phase dotted)")  # fmt: skip
+    fig.colorbar(sc, ax=ax[1], label="u")
+    rows = summary["rows"]
+    t = np.array([r["t"] for r in rows])
+    amp = np.array([r["amplitude"] for r in rows])
+    ax[2].semilogy(t, amp, "o", ms=3, label="SPH |eta_k|")
+    fit = summary["fit"]
+    if fit["growth"] is not None:
+        t0, t1 = fit["t_range"]
+        tt = np.linspace(t0, t1, 50)
+        a0 = np.exp(fit["intercept"] + fit["growth"] * t0)
+        ax[2].semilogy(tt, a0 * np.exp(fit["growth"] * (tt - t0)), "-", color="C0",
+                       label=f"fit: {fit['growth']:.3f}")  # fmt: skip
+        th, vs = summary["theory"]["growth"], summary["vortex_sheet"]["growth"]
+        ax[2].semilogy(tt, a0 * np.exp(th * (tt - t0)), "k--",
+                       label=f"linear theory, this profile: {th:.3f}")  # fmt: skip
+        ax[2].semilogy(tt, a0 * np.exp(vs * (tt - t0)), "k:", label=f"vortex sheet: {vs:.3f}")
+    ax[2].set(
+        xlabel="t",
+        ylabel="|eta_k|",
+        title=f"mode {cfg.mode}, k d = {summary['theory']['kd']:.2f}, {cfg.n} across",
+    )
+    ax[2].legend(fontsize=7)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def poiseuille_figure(out, runs: list[tuple], name: str = "poiseuille") -> Path:
     """Pipe flow: each run's ring-mean velocity profile in the window over its mean velocity
     U_w, against the exact 2 (1 - r^2 / R^2), and the window's pressure gradient over time

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from .scenes import blast_waves as bw
 from .scenes import bubble, channel, dam_break, layers, sedov, tank
+from .scenes import kelvin_helmholtz as kh
 from .scenes import pipe_shock_tube as pst
 from .scenes import shock_tube as st
 
@@ -35,6 +36,7 @@ CONFIGS = {
     "layers": layers.Layers,
     "bubble": bubble.Bubble,
     "channel": channel.Channel,
+    "kelvin-helmholtz": kh.KelvinHelmholtz,
 }
 SCENES = tuple(CONFIGS)
 BASES = st.PRESETS

@@ -74,6 +74,7 @@ def test_every_scene_command_takes_a_scene_file(tmp_path):
     """Each scene's file is its configuration, defaults for what the file leaves out."""
     from jsph.scenes import blast_waves as bw
     from jsph.scenes import bubble, channel, layers, sedov
+    from jsph.scenes import kelvin_helmholtz as kh
     from jsph.scenes import pipe_shock_tube as pst
 
     cases = {
@@ -84,6 +85,7 @@ def test_every_scene_command_takes_a_scene_file(tmp_path):
         "layers": ("rho_gas = 1.0\npenalty = 5.0\n", layers.Layers(rho_gas=1.0, penalty=5.0)),
         "bubble": ('case = 2\nsearch = "jax-md"\n', bubble.Bubble(case=2, search="jax-md")),
         "channel": ("drive = 40.0\n", channel.Channel(drive=40.0)),
+        "kelvin-helmholtz": ("mode = 2\ng = 1.5\n", kh.KelvinHelmholtz(mode=2, g=1.5)),
     }  # fmt: skip
     assert set(cases) | {"shock-tube", "hydrostatic", "dam-break"} == set(scenefile.CONFIGS)
     for name, (text, want) in cases.items():

@@ -30,11 +30,10 @@ import numpy as np
 
 from .. import integrate, io, kernels, plot
 from .. import neighbours as nb
-from ..boundaries import Plane, Walls, sized_for
 from ..eos import Cole, Phases
 from ..scene import Scene
 from ..state import Params, Particles
-from .common import ghost_box_search, interpenetrated
+from .common import interpenetrated, periodic_channel
 
 __all__ = ["Channel", "build", "exact_profile", "lockhart_martinelli", "run"]
 
@@ -140,27 +139,19 @@ def build(cfg: Channel):
     cfg.validate()
     dtype = jnp.dtype(cfg.dtype)
     s = cfg.spacing
-    nx = int(round(cfg.length / s))
-    xs, ys = (np.arange(nx) + 0.5) * s, (np.arange(cfg.n) + 0.5) * s
-    x = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
+    kern = kernels.CubicSpline()
+    h = cfg.eta * s
+    x, walls, search = periodic_channel(cfg.length, cfg.height, s, h, kern, cfg.search,
+                                        no_slip=True)  # fmt: skip
     phase = np.where(x[:, 1] < cfg.depth, WATER, STEAM)
     phases = cfg.eoses()
     p0 = cfg.p_b + cfg.rho_steam * cfg.g * (cfg.height - np.maximum(x[:, 1], cfg.depth))
     p0 = p0 + cfg.rho_water * cfg.g * np.maximum(cfg.depth - x[:, 1], 0.0)
     rho = np.where(phase == WATER, phases.eoses[0].density(p0), phases.eoses[1].density(p0))
-    kern = kernels.CubicSpline()
-    h = cfg.eta * s
-    search, reach = ghost_box_search((cfg.length, cfg.height), h, kern, cfg.search)
     particles = Particles.create(
         x=jnp.asarray(x, dtype), v=jnp.zeros(x.shape, dtype), rho=jnp.asarray(rho, dtype),
         e=0.0, m=jnp.asarray(rho * s * s, dtype), h=h, phase=phase,
     )  # fmt: skip
-    surfaces = (
-        Plane(0, 0.0, 1, period=cfg.length), Plane(0, cfg.length, -1, period=cfg.length),
-        Plane(1, 0.0, 1, no_slip=True), Plane(1, cfg.height, -1, no_slip=True),
-    )  # fmt: skip
-    walls = Walls(surfaces=surfaces, ghost=True, ghost_capacity=len(x), ghost_reach=reach)
-    walls = sized_for(walls, x, factor=2.0)
     scene = Scene(
         dim=2, kernel=kern, eos=phases, density="continuity", h_mode="constant",
         energy=False, viscosity=False, laminar=True, cfl=0.3, walls=walls,

@@ -64,6 +64,25 @@ def ghost_box_search(extent: tuple[float, ...], h: float, kern, kind: str = "gri
     return nb.choose(search, kind), reach
 
 
+def periodic_channel(length: float, height: float, spacing: float, h: float, kern,
+                     kind: str = "grid", *, no_slip: bool):  # fmt: skip
+    """A periodic section [0, length] x [0, height] of a 2D channel: its lattice of cell
+    centres (``spacing``; length and height whole numbers of it), the walls (periodic ends
+    in x, plates at y = 0 and height with ghost images, no-slip or free-slip, image slots
+    sized for the lattice) and the search (``ghost_box_search``).  Returns x, walls,
+    search."""
+    nx, ny = int(round(length / spacing)), int(round(height / spacing))
+    xs, ys = (np.arange(nx) + 0.5) * spacing, (np.arange(ny) + 0.5) * spacing
+    x = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
+    search, reach = ghost_box_search((length, height), h, kern, kind)
+    surfaces = (
+        Plane(0, 0.0, 1, period=length), Plane(0, length, -1, period=length),
+        Plane(1, 0.0, 1, no_slip=no_slip), Plane(1, height, -1, no_slip=no_slip),
+    )  # fmt: skip
+    walls = Walls(surfaces=surfaces, ghost=True, ghost_capacity=len(x), ghost_reach=reach)
+    return x, sized_for(walls, x, factor=2.0), search
+
+
 def wall_lattice(cells: tuple[int, ...], spacing: float, layers: int, open_top: bool = False):
     """The points of a lattice of cell centres (``spacing``) in ``layers`` layers around the
     box [0, cells[k] spacing] on every axis k; with ``open_top`` none above the box (the last
