@@ -9,7 +9,7 @@ import pytest
 from jsph import boundaries as bd
 from jsph import cli, integrate, native
 from jsph import neighbours as nb
-from jsph.scenes import box, pipe_shock_tube, tank
+from jsph.scenes import box, kelvin_helmholtz, pipe_shock_tube, tank
 
 SLOW = pytest.mark.slow
 
@@ -51,6 +51,10 @@ def _lists(scene, search, p):
             lambda: box.build(dim=3, n=6, boundary="ghost"), id="box-3d-ghost", marks=SLOW
         ),
         pytest.param(lambda: tank.build(tank.Tank(n=8, settle=0.0)), id="tank"),
+        pytest.param(  # periodic ends' images beside free-slip plates' mirrors
+            lambda: kelvin_helmholtz.build(kelvin_helmholtz.KelvinHelmholtz(n=16)),
+            id="shear-layer",
+        ),
         pytest.param(
             lambda: pipe_shock_tube.build(
                 pipe_shock_tube.PipeShockTube(

@@ -77,7 +77,8 @@ class KelvinHelmholtz:
     g: float = 0.0
     sigma: float = 0.0
     mode: int = 1
-    amplitude: float = 0.01  # k A0
+    amplitude: float = 0.05  # k A0; at 0.01 (a tenth of a spacing at 64 across) the local
+    # growth rates wandered from 0.55 to 1.6 over a run, at 0.05 from 0.99 to 1.24
     length: float = 1.0
     height: float = 1.0
     depth: float = 0.5
@@ -87,7 +88,7 @@ class KelvinHelmholtz:
     c_factor: float = 10.0
     p_b_factor: float = 1.0
     t_end: float | None = None
-    efolds: float = 3.0
+    efolds: float = 2.0
     frames: int = 61
     eta: float = 1.3
     dtype: str = "float64"
@@ -265,7 +266,7 @@ def eigenmode(cfg: KelvinHelmholtz, x: np.ndarray, heavy: np.ndarray, mode: dict
     displaced positions, velocities and pressures, for eta = A0 cos(k x) at the interface.
 
     With eta = Re(A0 F(y) exp(i k x)): the particles move by the incompressible
-    displacement (Re(i A0 F' / k e^{ikx}), eta); the velocity is U(y) plus
+    displacement (Re(i A0 F' / k e^{ikx}), eta); the velocity is U at the displaced point plus
     (-Re(A0 (W F)' e^{ikx}), Re(i k A0 W F e^{ikx})), W = U - c in the standing frame; the
     pressure is hydrostatic at the displaced point plus Re(rho A0 W^2 F' e^{ikx}), the
     linearised x-momentum balance.  Each phase reads F' and (W F)' from its own side of
@@ -275,7 +276,7 @@ def eigenmode(cfg: KelvinHelmholtz, x: np.ndarray, heavy: np.ndarray, mode: dict
     h1, h2 = cfg.depth, cfg.height - cfg.depth
     y = x[:, 1]
     u = mode["u0"] + 0.5 * cfg.shear * np.tanh((y - h1) / cfg.thickness)
-    w = u - c
+    w = u - c  # the perturbation's factors, at the lattice point (first order)
     side = mode["yh"] < h1
 
     def on_side(q):  # a half-node quantity read from each particle's own phase's side
@@ -289,7 +290,11 @@ def eigenmode(cfg: KelvinHelmholtz, x: np.ndarray, heavy: np.ndarray, mode: dict
     df, dwf = on_side(mode["dF"]), on_side(mode["dWF"])
     e = a0 * np.exp(1j * k * x[:, 0])
     xd = np.stack([x[:, 0] + np.real(1j * e * df / k), y + np.real(e * f)], axis=1)
-    v = np.stack([u - np.real(e * dwf), np.real(1j * k * e * w * f)], axis=1)
+    # the particle carries the base flow where it now is, U(y + eta), plus the Eulerian
+    # perturbation: U(y) alone would leave out U' eta, as large as the perturbation itself
+    # in the layer (U' = dU / (2 d) there)
+    base = mode["u0"] + 0.5 * cfg.shear * np.tanh((xd[:, 1] - h1) / cfg.thickness)
+    v = np.stack([base - np.real(e * dwf), np.real(1j * k * e * w * f)], axis=1)
     rho = np.where(heavy, cfg.rho_heavy, cfg.rho_light)
     yd = xd[:, 1] - h1
     p_b = cfg.eoses().eoses[0].p_b
