@@ -149,6 +149,7 @@ COMMANDS = {
     "experiments/results/two_phase.md": _script("two_phase.py"),
     "experiments/results/walls_1d.md": _script("walls_1d.py"),
     "experiments/results/open_ends.md": _script("open_ends.py"),
+    "experiments/results/kelvin_helmholtz.md": _script("kelvin_helmholtz.py"),
     "experiments/results/poiseuille.md": _script("poiseuille.py"),
     "experiments/results/walls_pipe.md": _script("walls_pipe.py"),
     "experiments/results/walls_pipe_default.md": _script(

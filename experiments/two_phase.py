@@ -1,9 +1,12 @@
-"""Two phases: water under steam or air at rest, and Hysing et al.'s rising bubble (case 1).
+"""Two phases: water under steam or air at rest, and Hysing et al.'s rising bubble.
 
 Layers: 20 x 20 in a closed box to t = 2 s at 1000:5 (saturated steam at 10 bar) and
 1000:1 (air): interpenetrated, interface drift, water pressure error, leaked.  Bubble:
 case 1 at 20 and 40 particles across to t = 3: V_c max and its time, circularity min,
 y_c(3), each against the benchmark's TP2D row; interpenetrated, area change, leaked.
+Case 2 (1000:1) at 20 and 40 across: the first V_c maximum and its time and y_c(3), the
+measures on which the benchmark's codes agree (its filaments after t ~ 2 make c_min
+code-dependent, and the convex-hull circularity cannot see them).
 Channel: stratified water-steam flow driven by 80 Pa/m at 10 and 20 across to t = 6 s:
 flow rates against the exact two-layer solution, and the Lockhart-Martinelli gradient for
 them against the imposed one.  Every row records steps, wall time and particle-steps per
@@ -13,6 +16,8 @@ second.  Outputs, under ``--out`` (default ``results/experiments``):
     python experiments/two_phase.py           # about 15 min on 2 cores
     python experiments/two_phase.py --quick   # the small rows only
     python experiments/two_phase.py --out experiments/results   # the tracked results
+    python experiments/two_phase.py --only bubble2 --out experiments/results  # one group,
+                                        # the other groups' rows kept from the CSV
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from jsph.scenes import bubble, channel, layers  # noqa: E402
+
+GROUPS = ("layers", "bubble1", "bubble2", "channel")
 
 COLUMNS = (
     "scene", "n", "n_particles", "measure", "sph", "reference", "error", "interpenetrated",
@@ -59,9 +66,43 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=Path("results/experiments"))
+    ap.add_argument("--only", action="append", choices=GROUPS,
+                    help="run this group only (repeatable); the others' rows are kept")  # fmt: skip
     args = ap.parse_args()
     figs = args.out / "two_phase"
     rows: list[dict] = []
+    run = set(args.only or GROUPS)
+    if args.only and (args.out / "two_phase.csv").exists():
+        with open(args.out / "two_phase.csv", newline="") as f:
+            kept = [r for r in csv.DictReader(f) if _group(r["scene"]) not in run]
+        rows = [{k: _number(v) for k, v in r.items()} for r in kept]
+    if "layers" in run:
+        _layers(rows, args, figs)
+    if "bubble1" in run:
+        _bubble1(rows, args, figs)
+    if "bubble2" in run:
+        _bubble2(rows, args, figs)
+    if "channel" in run:
+        _channel(rows, args, figs)
+
+
+def _group(scene: str) -> str:
+    if scene.startswith("bubble case"):
+        return "bubble" + scene.split()[-1]
+    return scene.split()[0]
+
+
+def _number(v: str):
+    try:
+        return int(v)
+    except ValueError:
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+
+def _layers(rows: list[dict], args, figs: Path) -> None:
     for rho_gas in (5.0, 1.0):
         cfg = layers.Layers(n=20, rho_gas=rho_gas, t_end=0.5 if args.quick else 2.0)
         res = layers.run(cfg, out=figs / f"layers_1000_{rho_gas:g}")
@@ -79,6 +120,9 @@ def main() -> None:
                             "reference": 0.0, "error": "-"})  # fmt: skip
         print(rows[-1], flush=True)
         _write(rows, args.out)
+
+
+def _bubble1(rows: list[dict], args, figs: Path) -> None:
     for n in (20,) if args.quick else (20, 40):
         res = bubble.run(bubble.Bubble(n=n), out=figs / f"bubble_case1_n{n}")
         sph = res["comparison"]["sph"]
@@ -91,6 +135,25 @@ def main() -> None:
                             "reference": 0.0, "error": "-"})  # fmt: skip
         print(rows[-6:], flush=True)
         _write(rows, args.out)
+
+
+def _bubble2(rows: list[dict], args, figs: Path) -> None:
+    for n in (20,) if args.quick else (20, 40):
+        res = bubble.run(bubble.Bubble(case=2, n=n), out=figs / f"bubble_case2_n{n}")
+        sph = res["comparison"]["sph"]
+        ref = next(iter(bubble.reference(2).values()))  # TP2D, finest grid
+        base = _common(res, "bubble case 2", n)
+        for key, rkey in (("V_c_max", "V_c_max1"), ("t_V_c_max", "t_V_c_max1"),
+                          ("y_c_t3", "y_c_t3")):  # fmt: skip
+            rows.append(base | {"measure": key, "sph": sph[key], "reference": ref[rkey],
+                                "error": f"{100 * (sph[key] / ref[rkey] - 1):+.1f} %"})  # fmt: skip
+        rows.append(base | {"measure": "bubble area change (max)", "sph": res["area_change"],
+                            "reference": 0.0, "error": "-"})  # fmt: skip
+        print(rows[-4:], flush=True)
+        _write(rows, args.out)
+
+
+def _channel(rows: list[dict], args, figs: Path) -> None:
     for n in (10,) if args.quick else (10, 20):
         res = channel.run(channel.Channel(n=n, t_end=6.0), out=figs / f"channel_n{n}")
         base = _common(res, "channel 1000:5", n)

@@ -252,13 +252,26 @@ def linear_mode(cfg: KelvinHelmholtz, nodes: int = 400) -> dict:
         "c": complex(1j * c0.imag),
         "growth": float(growth) if converged else 0.0,
         "converged": bool(converged),
-        "u0": float(-c0.real),
+        "u0": float(-c0.real) if converged else 0.0,
         "y": y,
         "F": f,
         "yh": yh,
         "dF": np.diff(f) / dy,
         "dWF": np.diff(w * f) / dy,
     }
+
+
+def _resting_wave(cfg: KelvinHelmholtz, mode: dict) -> dict:
+    """For a layer with no growing mode: the interface displaced by the potential shape
+    (F = sinh(k y) / sinh(k h1) below, sinh(k (H - y)) / sinh(k h2) above) with no
+    perturbation velocity or pressure (W F' and (W F)' set to 0): a wave let go at rest."""
+    k, h1, h = cfg.k, cfg.depth, cfg.height
+    y, yh = mode["y"], mode["yh"]
+    f = np.where(y < h1, np.sinh(k * y) / np.sinh(k * h1),
+                 np.sinh(k * (h - y)) / np.sinh(k * (h - h1)))  # fmt: skip
+    df = np.diff(f) / np.diff(y)
+    return mode | {"c": 0.0, "u0": 0.0, "F": f.astype(complex), "dF": df.astype(complex),
+                   "dWF": np.zeros_like(yh, complex), "rest": True}  # fmt: skip
 
 
 def eigenmode(cfg: KelvinHelmholtz, x: np.ndarray, heavy: np.ndarray, mode: dict | None = None):
@@ -272,6 +285,8 @@ def eigenmode(cfg: KelvinHelmholtz, x: np.ndarray, heavy: np.ndarray, mode: dict
     linearised x-momentum balance.  Each phase reads F' and (W F)' from its own side of
     the interface (they jump there)."""
     mode = linear_mode(cfg) if mode is None else mode
+    if not mode["converged"]:  # no growing mode: the top eigenvector is a grid-scale artefact
+        mode = _resting_wave(cfg, mode)
     k, a0, c = mode["k"], cfg.amplitude / mode["k"], mode["c"]
     h1, h2 = cfg.depth, cfg.height - cfg.depth
     y = x[:, 1]
@@ -294,6 +309,8 @@ def eigenmode(cfg: KelvinHelmholtz, x: np.ndarray, heavy: np.ndarray, mode: dict
     # perturbation: U(y) alone would leave out U' eta, as large as the perturbation itself
     # in the layer (U' = dU / (2 d) there)
     base = mode["u0"] + 0.5 * cfg.shear * np.tanh((xd[:, 1] - h1) / cfg.thickness)
+    if mode.get("rest"):
+        w = np.zeros_like(w)  # let go at rest: no perturbation velocity or pressure
     v = np.stack([base - np.real(e * dwf), np.real(1j * k * e * w * f)], axis=1)
     rho = np.where(heavy, cfg.rho_heavy, cfg.rho_light)
     yd = xd[:, 1] - h1
