@@ -54,6 +54,7 @@ def _lists(scene, search, p):
         pytest.param(  # periodic ends' images beside free-slip plates' mirrors
             lambda: kelvin_helmholtz.build(kelvin_helmholtz.KelvinHelmholtz(n=16)),
             id="shear-layer",
+            marks=SLOW,
         ),
         pytest.param(
             lambda: pipe_shock_tube.build(
