@@ -78,10 +78,9 @@ def main() -> None:
         rows = [{k: _number(v) for k, v in r.items()} for r in kept]
     if "layers" in run:
         _layers(rows, args, figs)
-    if "bubble1" in run:
-        _bubble1(rows, args, figs)
-    if "bubble2" in run:
-        _bubble2(rows, args, figs)
+    for case in (1, 2):
+        if f"bubble{case}" in run:
+            _bubble(rows, args, figs, case)
     if "channel" in run:
         _channel(rows, args, figs)
 
@@ -122,34 +121,27 @@ def _layers(rows: list[dict], args, figs: Path) -> None:
         _write(rows, args.out)
 
 
-def _bubble1(rows: list[dict], args, figs: Path) -> None:
-    for n in (20,) if args.quick else (20, 40):
-        res = bubble.run(bubble.Bubble(n=n), out=figs / f"bubble_case1_n{n}")
-        sph = res["comparison"]["sph"]
-        ref = next(iter(bubble.reference(1).values()))  # TP2D, finest grid
-        base = _common(res, "bubble case 1", n)
-        for key in ("V_c_max", "t_V_c_max", "c_min", "t_c_min", "y_c_t3"):
-            rows.append(base | {"measure": key, "sph": sph[key], "reference": ref[key],
-                                "error": f"{100 * (sph[key] / ref[key] - 1):+.1f} %"})  # fmt: skip
-        rows.append(base | {"measure": "bubble area change (max)", "sph": res["area_change"],
-                            "reference": 0.0, "error": "-"})  # fmt: skip
-        print(rows[-6:], flush=True)
-        _write(rows, args.out)
+# each case's measures: jsph's key -> the benchmark's (case 2: its first V_c maximum; its
+# filaments after t ~ 2 make c_min code-dependent, and the convex hull cannot see them)
+BUBBLE_MEASURES = {
+    1: {k: k for k in ("V_c_max", "t_V_c_max", "c_min", "t_c_min", "y_c_t3")},
+    2: {"V_c_max": "V_c_max1", "t_V_c_max": "t_V_c_max1", "y_c_t3": "y_c_t3"},
+}
 
 
-def _bubble2(rows: list[dict], args, figs: Path) -> None:
+def _bubble(rows: list[dict], args, figs: Path, case: int) -> None:
     for n in (20,) if args.quick else (20, 40):
-        res = bubble.run(bubble.Bubble(case=2, n=n), out=figs / f"bubble_case2_n{n}")
+        res = bubble.run(bubble.Bubble(case=case, n=n), out=figs / f"bubble_case{case}_n{n}")
         sph = res["comparison"]["sph"]
-        ref = next(iter(bubble.reference(2).values()))  # TP2D, finest grid
-        base = _common(res, "bubble case 2", n)
-        for key, rkey in (("V_c_max", "V_c_max1"), ("t_V_c_max", "t_V_c_max1"),
-                          ("y_c_t3", "y_c_t3")):  # fmt: skip
+        ref = next(iter(bubble.reference(case).values()))  # TP2D, finest grid
+        base = _common(res, f"bubble case {case}", n)
+        measures = BUBBLE_MEASURES[case]
+        for key, rkey in measures.items():
             rows.append(base | {"measure": key, "sph": sph[key], "reference": ref[rkey],
                                 "error": f"{100 * (sph[key] / ref[rkey] - 1):+.1f} %"})  # fmt: skip
         rows.append(base | {"measure": "bubble area change (max)", "sph": res["area_change"],
                             "reference": 0.0, "error": "-"})  # fmt: skip
-        print(rows[-4:], flush=True)
+        print(rows[-len(measures) - 1 :], flush=True)
         _write(rows, args.out)
 
 

@@ -1310,7 +1310,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma", type=float, help="surface tension (0)")
     p.add_argument("--thickness", type=float, help="the shear layer's d (0.0625)")
     p.add_argument("--reynolds", type=float, help="dU length / nu (1e5)")
-    p.add_argument("--t-end", type=float, help="end time (3 e-foldings of the theory)")
+    p.add_argument("--t-end", type=float, help="end time (2 e-foldings of the theory)")
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_kelvin_helmholtz)
