@@ -173,8 +173,10 @@ class Walls:
         """Each image type: the indices of the surfaces it reflects across."""
         planes = [i for i, s in enumerate(self.surfaces) if isinstance(s, Plane)]
         pipes = [(i,) for i, s in enumerate(self.surfaces) if isinstance(s, Pipe)]
-        if pipes:  # planes beside a pipe (its end caps) only reflect and count crossings
-            return tuple(pipes)
+        if pipes:  # a pipe's images, a periodic end's (the pipe's images shifted too);
+            # other planes beside a pipe (its end caps) only reflect and count crossings
+            ends = [(i,) for i in planes if periodic(self.surfaces[i])]
+            return tuple(pipes) + tuple(ends) + tuple(p + e for p in pipes for e in ends)
         out = []
         for k in range(1, 4):
             for combo in itertools.combinations(planes, k):

@@ -1151,6 +1151,42 @@ def cmd_poiseuille(args: argparse.Namespace, cfg=None) -> int:
     return 0
 
 
+def cmd_pipe_flow(args: argparse.Namespace, cfg=None) -> int:
+    dtype = _precision(args) if cfg is None else _precision(cfg)
+    from .scenes import pipe_flow
+
+    if cfg is None:
+        names = ("n", "holdup", "drive", "length", "t_end")
+        given = {k: getattr(args, k) for k in names if getattr(args, k) is not None}
+        cfg = pipe_flow.PipeFlow(**given, dtype=dtype, **_search(args))
+    cfg.validate()
+    res = _with_progress(
+        args, "pipe-flow", lambda bar: pipe_flow.run(cfg, out=args.out, progress=bar)
+    )
+    print(
+        f"stratified water-steam pipe (periodic section), {cfg.n} particles across: "
+        f"{res['n_particles']} particles, {res['steps']} steps to t = {cfg.t_end:g} s; "
+        f"{res['s_per_step'] * 1e3:.1f} ms/step; crossed {res['crossed']}, interpenetrated "
+        f"{res['interpenetrated']}"
+    )
+    print(
+        f"holdup {res['holdup']:.4f} (the fill), -dp/dz {cfg.drive:g} Pa/m imposed; flow rates "
+        f"water {res['q_water']:.4g} m^3/s ({100 * res['q_water_error']:+.1f} % against the "
+        f"exact two-layer flow), steam {res['q_steam']:.4g} ({100 * res['q_steam_error']:+.1f} "
+        f"%); velocity field L2 {100 * res['field_l2']:.1f} %"
+    )
+    back, td = res["exact_for_flow_rates"], res["taitel_dukler"]
+    print("| for the measured flow rates | holdup | -dp/dz (Pa/m) |")
+    print(f"| SPH (fill, imposed) | {res['holdup']:.4f} | {cfg.drive:.4g} |")
+    for name, m in (("exact two-layer solution", back), ("Taitel-Dukler, laminar", td)):
+        print(
+            f"| {name} | {m['holdup']:.4f} ({100 * m['holdup_error']:+.1f} %) | "
+            f"{m['gradient']:.4g} ({100 * m['gradient_error']:+.1f} %) |"
+        )
+    _print_files_and_json(args, res)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -1323,6 +1359,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_search_option(p)
     _add_run_options(p)
     p.set_defaults(func=cmd_poiseuille)
+    p = sub.add_parser("pipe-flow", help="stratified water-steam flow in a 3D pipe section")
+    p.add_argument("--n", type=int, help="particles across the diameter, even (12)")
+    p.add_argument("--holdup", type=float, help="the water's share of the cross-section (0.5)")
+    p.add_argument("--drive", type=float, help="imposed -dp/dz in Pa/m (800)")
+    p.add_argument("--length", type=float, help="the periodic section's length in m (0.5)")
+    p.add_argument("--t-end", type=float, help="end time in s (3)")
+    _add_search_option(p)
+    _add_run_options(p)
+    p.set_defaults(func=cmd_pipe_flow)
     p = sub.add_parser("bench", help="speed against error, 3D throughput, scaling, flop floor")
     p.add_argument("--quick", action="store_true", help="a reduced benchmark (under 5 min)")
     p.add_argument("--parts", help="comma list of first,throughput,accuracy,scaling (all)")

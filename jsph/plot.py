@@ -534,6 +534,47 @@ def channel_figure(out, cfg, fr: dict, summary: dict, name: str = "channel") -> 
     return path
 
 
+def pipe_flow_figure(out, cfg, fr: dict, summary: dict, name: str = "pipe_flow") -> Path:
+    """The stratified pipe: the cross-section's particles coloured by the axial velocity over
+    the exact field's contours, the vertical profile through the axis against the exact one,
+    and each phase's flow rate over the exact one against time."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.4), constrained_layout=True)
+    ex = cfg.exact(summary["holdup"])
+    x, u, ph = fr["x"], fr["v"][:, 2], fr["phase"]
+    sc = ax[0].scatter(x[:, 0], x[:, 1], c=u, s=6, cmap="viridis", rasterized=True)
+    top = max(float(ex.u.max()), 1e-12)
+    ax[0].contour(ex.x, ex.y, ex.u.T, levels=np.linspace(0.1, 0.9, 5) * top, colors="w",
+                  linewidths=0.8)  # fmt: skip
+    ring = np.linspace(0, 2 * np.pi, 200)
+    ax[0].plot(cfg.radius * np.cos(ring), cfg.radius * np.sin(ring), "k-", lw=0.8)
+    ax[0].axhline(ex.depth - cfg.radius, color="0.6", ls="--", lw=1)
+    fig.colorbar(sc, ax=ax[0], label="u_z (m/s)")
+    ax[0].set(aspect="equal", xlabel="x (m)", ylabel="y (m)",
+              title=f"t = {fr['t']:.2f} s (white: exact contours)")  # fmt: skip
+    near = np.abs(x[:, 0]) < 0.5 * cfg.spacing
+    yy = np.linspace(-cfg.radius, cfg.radius, 300)
+    ax[1].plot(ex.velocity(np.zeros_like(yy), yy), yy, "k-", lw=1, label="exact (two layers)")
+    for k, label in ((0, "water"), (1, "steam")):
+        sel = near & (ph == k)
+        ax[1].plot(u[sel], x[sel, 1], "o", ms=3, label=f"SPH {label}, |x| < s/2")
+    ax[1].axhline(ex.depth - cfg.radius, color="0.6", ls="--", lw=1, label="interface")
+    ax[1].set(xlabel="u_z (m/s)", ylabel="y (m)", title=f"G = {cfg.drive:g} Pa/m")
+    ax[1].legend(fontsize=7)
+    hist = summary["history"]
+    t = [r["t"] for r in hist]
+    ax[2].plot(t, [r["q_water"] / summary["q_water_exact"] for r in hist], label="water")
+    ax[2].plot(t, [r["q_steam"] / summary["q_steam_exact"] for r in hist], label="steam")
+    ax[2].axhline(1.0, color="k", lw=0.8)
+    ax[2].set(xlabel="t (s)", ylabel="Q / Q_exact", title="flow rates against the exact ones")
+    ax[2].legend(fontsize=7)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def kelvin_helmholtz_figure(out, cfg, frames: list[dict], summary: dict,
                             name: str = "kelvin_helmholtz") -> Path:  # fmt: skip
     """The shear layer's particles by phase at the start and the end (coloured by u), and

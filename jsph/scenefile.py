@@ -20,7 +20,9 @@ from pathlib import Path
 from .scenes import blast_waves as bw
 from .scenes import bubble, channel, dam_break, layers, sedov, tank
 from .scenes import kelvin_helmholtz as kh
+from .scenes import pipe_flow as pf
 from .scenes import pipe_shock_tube as pst
+from .scenes import poiseuille as ps
 from .scenes import shock_tube as st
 
 __all__ = ["SceneFileError", "load"]
@@ -36,6 +38,8 @@ CONFIGS = {
     "layers": layers.Layers,
     "bubble": bubble.Bubble,
     "channel": channel.Channel,
+    "pipe-flow": pf.PipeFlow,
+    "poiseuille": ps.Poiseuille,
     "kelvin-helmholtz": kh.KelvinHelmholtz,
 }
 SCENES = tuple(CONFIGS)

@@ -75,7 +75,9 @@ def test_every_scene_command_takes_a_scene_file(tmp_path):
     from jsph.scenes import blast_waves as bw
     from jsph.scenes import bubble, channel, layers, sedov
     from jsph.scenes import kelvin_helmholtz as kh
+    from jsph.scenes import pipe_flow as pf
     from jsph.scenes import pipe_shock_tube as pst
+    from jsph.scenes import poiseuille as ps
 
     cases = {
         "pipe-shock-tube": ('boundary = "dynamic"\nscale = 0.1\n',
@@ -86,6 +88,8 @@ def test_every_scene_command_takes_a_scene_file(tmp_path):
         "bubble": ('case = 2\nsearch = "jax-md"\n', bubble.Bubble(case=2, search="jax-md")),
         "channel": ("drive = 40.0\n", channel.Channel(drive=40.0)),
         "kelvin-helmholtz": ("mode = 2\ng = 1.5\n", kh.KelvinHelmholtz(mode=2, g=1.5)),
+        "pipe-flow": ("holdup = 0.3\nn = 8\n", pf.PipeFlow(holdup=0.3, n=8)),
+        "poiseuille": ('inlet = "parabolic"\n', ps.Poiseuille(inlet="parabolic")),
     }  # fmt: skip
     assert set(cases) | {"shock-tube", "hydrostatic", "dam-break"} == set(scenefile.CONFIGS)
     for name, (text, want) in cases.items():

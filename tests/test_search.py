@@ -9,7 +9,7 @@ import pytest
 from jsph import boundaries as bd
 from jsph import cli, integrate, native
 from jsph import neighbours as nb
-from jsph.scenes import box, kelvin_helmholtz, pipe_shock_tube, tank
+from jsph.scenes import box, kelvin_helmholtz, pipe_flow, pipe_shock_tube, tank
 
 SLOW = pytest.mark.slow
 
@@ -55,6 +55,9 @@ def _lists(scene, search, p):
             lambda: kelvin_helmholtz.build(kelvin_helmholtz.KelvinHelmholtz(n=16)),
             id="shear-layer",
             marks=SLOW,
+        ),
+        pytest.param(  # a pipe's mirror images, periodic ends' and both at once
+            lambda: pipe_flow.build(pipe_flow.PipeFlow(n=8, length=0.5)), id="pipe-section"
         ),
         pytest.param(
             lambda: pipe_shock_tube.build(

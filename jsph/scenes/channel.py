@@ -30,10 +30,9 @@ import numpy as np
 
 from .. import integrate, io, kernels, plot
 from .. import neighbours as nb
-from ..eos import Cole, Phases
 from ..scene import Scene
 from ..state import Params, Particles
-from .common import interpenetrated, periodic_channel
+from .common import interpenetrated, periodic_channel, water_under_steam
 
 __all__ = ["Channel", "build", "exact_profile", "lockhart_martinelli", "run"]
 
@@ -90,14 +89,12 @@ class Channel:
     def p_b(self) -> float:
         return self.p_b_factor * self.rho_water * self.g * self.depth
 
-    def eoses(self) -> Phases:
+    def sound_speeds(self) -> tuple[float, float]:
+        """The water's and the steam's c0."""
         u = float(np.max(exact_profile(self, np.linspace(0, self.height, 201))))
         c_w = self.c_factor * max(float(np.sqrt(2 * self.g * self.depth)), u)
         c_s = max(float(np.sqrt(1.4 * self.p_b / self.rho_steam)), self.c_factor * u)
-        return Phases((
-            Cole(rho0=self.rho_water, c0=c_w, gamma=7.0, p_b=self.p_b),
-            Cole(rho0=self.rho_steam, c0=c_s, gamma=1.4, p_b=self.p_b),
-        ))  # fmt: skip
+        return c_w, c_s
 
 
 def exact_profile(cfg: Channel, y) -> np.ndarray:
@@ -143,11 +140,10 @@ def build(cfg: Channel):
     h = cfg.eta * s
     x, walls, search = periodic_channel(cfg.length, cfg.height, s, h, kern, cfg.search,
                                         no_slip=True)  # fmt: skip
-    phase = np.where(x[:, 1] < cfg.depth, WATER, STEAM)
-    phases = cfg.eoses()
-    p0 = cfg.p_b + cfg.rho_steam * cfg.g * (cfg.height - np.maximum(x[:, 1], cfg.depth))
-    p0 = p0 + cfg.rho_water * cfg.g * np.maximum(cfg.depth - x[:, 1], 0.0)
-    rho = np.where(phase == WATER, phases.eoses[0].density(p0), phases.eoses[1].density(p0))
+    c_w, c_s = cfg.sound_speeds()
+    phases, phase, rho = water_under_steam(
+        x[:, 1], cfg.depth, cfg.height, cfg.rho_water, cfg.rho_steam, c_w, c_s, cfg.g, cfg.p_b
+    )
     particles = Particles.create(
         x=jnp.asarray(x, dtype), v=jnp.zeros(x.shape, dtype), rho=jnp.asarray(rho, dtype),
         e=0.0, m=jnp.asarray(rho * s * s, dtype), h=h, phase=phase,

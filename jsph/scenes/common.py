@@ -20,7 +20,7 @@ from .. import kernels
 from .. import native as compiled_pairs
 from .. import neighbours as nb
 from ..boundaries import FLUID, WALL, Plane, Walls, sized_for
-from ..eos import Cole
+from ..eos import Cole, Phases
 from ..scene import Scene
 from ..state import Params, Particles
 
@@ -30,6 +30,7 @@ __all__ = [
     "wall_lattice",
     "water_box",
     "interpenetrated",
+    "water_under_steam",
     "fcc",
     "pipe_lattice",
     "ring_lattice",
@@ -273,6 +274,24 @@ def ring_lattice(z0: float, z1: float, s: float, radius: float, depth: float):
             vol.append(np.full(n, 2 * np.pi * r * s * s / n))
     (fx, fv), (wx, wv) = groups[True], groups[False]
     return np.concatenate(fx), np.concatenate(wx), np.concatenate(fv), np.concatenate(wv)
+
+
+def water_under_steam(y: np.ndarray, level: float, top: float, rho_water: float,
+                      rho_steam: float, c_water: float, c_steam: float, g: float,
+                      p_b: float) -> tuple[Phases, np.ndarray, np.ndarray]:  # fmt: skip
+    """Water below y = ``level`` under steam up to y = ``top``, at rest (the stratified
+    scenes): the two phases' EOS (water Cole with gamma 7, steam Cole with gamma 1.4, both at
+    the background pressure p_b), and per point at heights ``y`` its phase (0 water, 1 steam)
+    and hydrostatic density (p = p_b at the top, dp/dy = -rho g in each phase)."""
+    phases = Phases((
+        Cole(rho0=rho_water, c0=c_water, gamma=7.0, p_b=p_b),
+        Cole(rho0=rho_steam, c0=c_steam, gamma=1.4, p_b=p_b),
+    ))  # fmt: skip
+    phase = np.where(y < level, 0, 1)
+    p0 = p_b + rho_steam * g * (top - np.maximum(y, level))
+    p0 = p0 + rho_water * g * np.maximum(level - y, 0.0)
+    rho = np.where(phase == 0, phases.eoses[0].density(p0), phases.eoses[1].density(p0))
+    return phases, phase, rho
 
 
 def interpenetrated(x: np.ndarray, phase: np.ndarray, radius: float, share: float = 0.75) -> int:
