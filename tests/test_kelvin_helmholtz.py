@@ -93,13 +93,12 @@ def test_a_stable_layer_needs_an_end_time():
 
 @pytest.mark.slow
 def test_short_run_grows_exponentially_near_the_theory_rate():
-    """A layer of d = 4 spacings (32 across a channel half as high, 2:1), two e-foldings:
-    one exponential (the two halves' slopes within 25 % of each other), within 35 %
-    of the layer's linear theory (measured -25 %, as at 64 across the default channel,
-    whose d is also 4 spacings; ``docs/water.md``); the wave stays put (it drifts at under
-    0.05 dU).  (Particles isolated in the other phase appear as the wave steepens: 21 of
-    2 048 at the end, when measured.)"""
-    cfg = kh.KelvinHelmholtz(n=32, height=0.5, depth=0.25)
+    """A layer of d = 4 spacings (32 across a channel half as high, 2:1), 1.5 e-foldings
+    (the default's 2 cost the suite a minute more): one exponential (the two halves' slopes
+    within 25 % of each other), within 35 % of the layer's linear theory (measured -25 % to
+    two e-foldings, as at 64 across the default channel, whose d is also 4 spacings;
+    ``docs/water.md``); the wave stays put (it drifts at under 0.05 dU)."""
+    cfg = kh.KelvinHelmholtz(n=32, height=0.5, depth=0.25, efolds=1.5)
     res = kh.run(cfg)
     fit = res["fit"]
     assert abs(res["growth_error"]) < 0.35, fit
