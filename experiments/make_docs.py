@@ -151,6 +151,7 @@ COMMANDS = {
     "experiments/results/open_ends.md": _script("open_ends.py"),
     "experiments/results/kelvin_helmholtz.md": _script("kelvin_helmholtz.py"),
     "experiments/results/poiseuille.md": _script("poiseuille.py"),
+    "experiments/results/pipe_flow.md": _script("pipe_flow.py"),
     "experiments/results/walls_pipe.md": _script("walls_pipe.py"),
     "experiments/results/walls_pipe_default.md": _script(
         "walls_pipe.py --scale 1 --shock-only --with-1d --name walls_pipe_default"

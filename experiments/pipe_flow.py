@@ -98,7 +98,7 @@ def main() -> None:
         runs.append(s)
         rows.append(row(name, s))
         print(name, rows[-1], flush=True)
-    total = time.perf_counter() - t0
+    total = sum(s["total_s"] for s in runs)  # each run's own time (a stored one's when it ran)
     with open(out / "pipe_flow.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -128,7 +128,7 @@ def main() -> None:
     lines += ["", "| holdup (fill) | Taitel-Dukler fed the exact flow rates: holdup | -dp/dz "
               "| Re water | Re steam |", "|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
-        if r["case"].startswith("n = 12"):
+        if r["case"].startswith("n = 12") and "no density" not in r["case"]:
             lines.append(
                 f"| {r['holdup']:.4f} | {pc(r['td_holdup_error_exact_rates'])} | "
                 f"{pc(r['td_gradient_error_exact_rates'])} | {r['reynolds_water']:.2f} | "
@@ -137,7 +137,8 @@ def main() -> None:
     day = datetime.date.today().isoformat()
     lines += [
         "",
-        f"Measured {day}, float64, XLA backend, one run after another ({total:.0f} s in all); "
+        f"Measured {day}, float64, XLA backend, one run after another ({total:.0f} s of runs; "
+        f"{time.perf_counter() - t0:.0f} s this call); "
         "`python experiments/pipe_flow.py --out experiments/results`.  Q: the SPH flow rate "
         "(each particle its volume at the start: the mass flux over the density at rest) "
         "against the exact two-layer flow at the fill's holdup and the imposed gradient.  "

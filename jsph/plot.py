@@ -545,14 +545,14 @@ def pipe_flow_figure(out, cfg, fr: dict, summary: dict, name: str = "pipe_flow")
     x, u, ph = fr["x"], fr["v"][:, 2], fr["phase"]
     sc = ax[0].scatter(x[:, 0], x[:, 1], c=u, s=6, cmap="viridis", rasterized=True)
     top = max(float(ex.u.max()), 1e-12)
-    ax[0].contour(ex.x, ex.y, ex.u.T, levels=np.linspace(0.1, 0.9, 5) * top, colors="w",
-                  linewidths=0.8)  # fmt: skip
+    ax[0].contour(ex.x, ex.y, ex.u.T, levels=np.linspace(0.1, 0.9, 5) * top, colors="0.4",
+                  linewidths=0.7, linestyles="dashed")  # fmt: skip
     ring = np.linspace(0, 2 * np.pi, 200)
     ax[0].plot(cfg.radius * np.cos(ring), cfg.radius * np.sin(ring), "k-", lw=0.8)
     ax[0].axhline(ex.depth - cfg.radius, color="0.6", ls="--", lw=1)
     fig.colorbar(sc, ax=ax[0], label="u_z (m/s)")
     ax[0].set(aspect="equal", xlabel="x (m)", ylabel="y (m)",
-              title=f"t = {fr['t']:.2f} s (white: exact contours)")  # fmt: skip
+              title=f"t = {fr['t']:.2f} s (dashed: the exact field's contours)")  # fmt: skip
     near = np.abs(x[:, 0]) < 0.5 * cfg.spacing
     yy = np.linspace(-cfg.radius, cfg.radius, 300)
     ax[1].plot(ex.velocity(np.zeros_like(yy), yy), yy, "k-", lw=1, label="exact (two layers)")

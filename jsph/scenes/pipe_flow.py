@@ -60,9 +60,9 @@ class PipeFlow:
     c_factor : each phase's sound speed over its largest exact velocity (the water's at least
         c_factor sqrt(2 g depth), the steam's at least the ideal gas's at p_b).
     p_b_factor : the background pressure p_b over rho_water g depth.  A higher one slows
-        the steam: at 12 across its flow rate came out -1.4 % at 0.01, -4.1 % at 0.05 and
-        -6.0 % at 0.25 of the exact one (the water's +0.1 %, -1.0 %, +0.7 %), the steam's
-        rings breaking up under its shear (the 2D channel's steam is 20 % slow at 0.5).
+        the steam: at 12 across without density diffusion its flow rate came out -1.1 % at
+        0.01, -3.8 % at 0.05 and -6.0 % at 0.25 of the exact one (the water's +2.2 %,
+        +1.0 %, +1.0 %) (the 2D channel's steam is 20 % slow at 0.5).
     t_end : end time (s).  The slowest viscous mode decays over about R^2 / (5.8 nu_water).
     frames : frames kept (and written with ``out``).
     average : the last share of the run that the measures average over.
