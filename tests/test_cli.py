@@ -26,6 +26,21 @@ def run_cli(*args) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(["jsph", *args], code, out.getvalue(), err.getvalue())
 
 
+def run_optimised(*args, timeout: int = 900) -> dict:
+    """``python -m jsph ARGS --json --quiet`` in a subprocess on XLA's default (optimised)
+    compile, for the run-bound physics checks: the suite's unoptimised code (conftest) ran
+    the 8-across pipe section in 282 s against 74 s.  Returns the JSON summary."""
+    import json
+    import os
+    import sys
+
+    env = {**os.environ, "XLA_FLAGS": ""}
+    r = subprocess.run([sys.executable, "-m", "jsph", *args, "--json", "--quiet"], env=env,
+                       capture_output=True, text=True, timeout=timeout)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
 def test_shock_tube_json_and_outputs(tmp_path):
     r = run_cli("shock-tube", "--book", "--out", str(tmp_path), "--json", "--quiet", "--animate")
     assert r.returncode == 0, r.stderr

@@ -92,14 +92,21 @@ def test_a_stable_layer_needs_an_end_time():
 
 
 @pytest.mark.slow
-def test_short_run_grows_exponentially_near_the_theory_rate():
+def test_short_run_grows_exponentially_near_the_theory_rate(tmp_path):
     """A layer of d = 4 spacings (32 across a channel half as high, 2:1), 1.5 e-foldings
     (the default's 2 cost the suite a minute more): one exponential (the two halves' slopes
     within 25 % of each other), within 35 % of the layer's linear theory (measured -25 % to
     two e-foldings, as at 64 across the default channel, whose d is also 4 spacings;
     ``docs/water.md``); the wave stays put (it drifts at under 0.05 dU)."""
     cfg = kh.KelvinHelmholtz(n=32, height=0.5, depth=0.25, efolds=1.5)
-    res = kh.run(cfg)
+    toml = tmp_path / "layer.toml"
+    toml.write_text(
+        'scene = "kelvin-helmholtz"\nn = 32\nheight = 0.5\ndepth = 0.25\nefolds = 1.5\n'
+    )
+    from test_cli import run_optimised
+
+    res = run_optimised("run", str(toml))  # optimised code: the run is run-bound
+    assert res["config"]["efolds"] == cfg.efolds and res["config"]["n"] == cfg.n
     fit = res["fit"]
     assert abs(res["growth_error"]) < 0.35, fit
     assert fit["halves"][1] == pytest.approx(fit["halves"][0], rel=0.25), fit

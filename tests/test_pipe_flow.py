@@ -3,6 +3,7 @@ the periodic 3D pipe section (``jsph pipe-flow``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -117,7 +118,10 @@ def test_coarse_section_develops_the_two_layer_flow():
     +3.1 % at 16, ``docs/pipe-flow.md``), the exact solution fed the measured flow rates
     gives back the holdup within 4 % and the gradient within 10 % (measured -2.8 %, +8.1 %),
     no particle crossed the wall or into the other phase, the water's density holds."""
-    res = pf.run(pf.PipeFlow(n=8))
+    from test_cli import run_optimised
+
+    res = run_optimised("pipe-flow", "--n", "8")  # optimised code: the run is run-bound
+    assert res["config"] == dataclasses.asdict(pf.PipeFlow(n=8))
     assert abs(res["q_water_error"]) < 0.06, res["q_water_error"]
     assert abs(res["q_steam_error"]) < 0.16, res["q_steam_error"]
     back = res["exact_for_flow_rates"]
