@@ -63,7 +63,7 @@ REGION_FILES = ("README.md",)  # hand-written files with regenerated regions
 SCRIPT = "python experiments/make_docs.py"
 
 _BENCH = "jsph bench --out experiments/results/bench --parts"
-_PIPE = "jsph pipe-shock-tube --boundary ghost --backend xla --json"
+_PIPE = "jsph pipe-shock-tube --boundary ghost --layout fcc --backend xla --json"
 _BENCH_PIPE = "bench_pipe.py --chunks 3 --boundary"
 
 

@@ -51,9 +51,10 @@ def _wall(spec: str) -> tuple[str, float]:
     return boundary, float(d) if d else 1.0
 
 
-def pipe_shock(spec: str, scale: float, with_1d: bool = False) -> dict:
+def pipe_shock(spec: str, scale: float, with_1d: bool = False, layout: str = "rings") -> dict:
     boundary, wall_d = _wall(spec)
-    cfg = pst.PipeShockTube(boundary=boundary, scale=scale, backstop=False, wall_d=wall_d)
+    cfg = pst.PipeShockTube(boundary=boundary, scale=scale, backstop=False, wall_d=wall_d,
+                            layout=layout)  # fmt: skip
     try:
         r = pst.run(cfg, with_1d=with_1d)
     except integrate.SimulationError as err:
@@ -77,11 +78,12 @@ def pipe_shock(spec: str, scale: float, with_1d: bool = False) -> dict:
     }
 
 
-def pipe_rest(spec: str, t_end: float = 0.2) -> dict:
+def pipe_rest(spec: str, t_end: float = 0.2, layout: str = "rings") -> dict:
     boundary, wall_d = _wall(spec)
     cfg = pst.PipeShockTube(
         boundary=boundary, left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0), n_fluid=3000,
         length=0.15, window=(-0.1, 0.1), t_end=t_end, backstop=False, wall_d=wall_d,
+        layout=layout,
     )  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     try:
@@ -167,6 +169,8 @@ def main() -> None:
     ap.add_argument("--with-1d", action="store_true", help="and its 1D reference run")
     ap.add_argument("--name", default="walls_pipe", help="stem of the files written")
     ap.add_argument("--tables", action="store_true", help="only remake the tables from the JSON")
+    ap.add_argument("--layout", choices=pst.LAYOUTS, default="rings",
+                    help="the pipe's particle layout (rings)")  # fmt: skip
     args = ap.parse_args()
     for spec in args.walls:  # bad input refused before anything runs
         boundary, _ = _wall(spec)
@@ -178,11 +182,11 @@ def main() -> None:
     if args.tables:
         rows = json.loads(stem.with_suffix(".json").read_text())
     else:
-        rows = {"pipe": {}, "water": {}, "scale": args.scale}
+        rows = {"pipe": {}, "water": {}, "scale": args.scale, "layout": args.layout}
         for b in args.walls:
-            rows["pipe"][b] = {"shock": pipe_shock(b, args.scale, args.with_1d)}
+            rows["pipe"][b] = {"shock": pipe_shock(b, args.scale, args.with_1d, args.layout)}
             if not args.shock_only:
-                rows["pipe"][b]["rest"] = pipe_rest(b)
+                rows["pipe"][b]["rest"] = pipe_rest(b, layout=args.layout)
             print(b, rows["pipe"][b], flush=True)
         for b in () if args.shock_only else WATER_WALLS:
             rows["water"][b] = water(b)
@@ -201,7 +205,8 @@ def main() -> None:
         w.writerows(flat)
     lines = table(rows)
     total = f"; total {rows['total_s']:.0f} s" if "total_s" in rows else ""
-    lines += ["", f"Pipe shock tube at scale {rows['scale']}{total}."]
+    layout = rows.get("layout", "fcc")  # (files from before the ring layout: FCC)
+    lines += ["", f"Pipe shock tube at scale {rows['scale']}, {layout} layout{total}."]
     stem.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -731,7 +731,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 # pipe-shock-tube options that set a PipeShockTube field of the same name
 PIPE_OPTIONS = ("boundary", "scale", "radius", "kernel", "eta", "cfl", "alpha", "beta", "wall_d",
-                "t_end", "search", "backstop")  # fmt: skip
+                "t_end", "search", "backstop", "layout")  # fmt: skip
 
 
 def cmd_pipe_shock_tube(args: argparse.Namespace, cfg=None) -> int:
@@ -1260,6 +1260,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="put back particles that cross the end planes (and r = R with ghost "
                    "walls) and count them; off: nothing does, the leak shows (default: on "
                    "with ghost walls, which need it, off with the others)")  # fmt: skip
+    p.add_argument("--layout", choices=("rings", "fcc"),
+                   help="the gas on rings about the axis, the wall surface smooth at r = R "
+                   "(rings, the default), or on FCC lattices cut at r = R (fcc)")  # fmt: skip
     p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
     _add_restart_option(p)

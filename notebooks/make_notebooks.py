@@ -181,12 +181,12 @@ PIPE = [
     (
         "md",
         "# 03 · The shock tube in a 3D pipe\n\nThe seed paper's 3D case: the Liu & Liu states "
-        "along a pipe of length 1.2 (z from -0.6 to 0.6), FCC lattices with the 4:1 number "
-        "density across the diaphragm, and a wall. The paper's wall particles smeared the "
+        "along a pipe of length 1.2 (z from -0.6 to 0.6), the gas on rings about the axis "
+        "with the 4:1 number density across the diaphragm, and a wall. The paper's wall particles smeared the "
         "shock; here the default is the generalised wall of Adami et al. (wall particles "
         "that take the gas's pressure, energy and velocity from beside them), with nothing "
         "putting particles back: `crossed` counts any that got beyond a wall. The small size (scale 0.1, about "
-        "5 000 moving particles, to t = 0.1) runs in about a minute; `JSPH_NB_FULL=1` runs "
+        "3 000 moving particles, to t = 0.1) runs in about a minute; `JSPH_NB_FULL=1` runs "
         "scale 0.2 to t = 0.2.",
     ),
     ("code", SETUP),

@@ -270,23 +270,26 @@ def _still_pipe(boundary):
 
 
 # Rest test in the pipe: uniform gas, t = 0.05 (a sound crossing of 1.5 pipe diameters).
-# The FCC lattice cut by a cylinder is not an equilibrium, so the gas relaxes near the wall;
-# measured max |v| (c = 1.18): ghost 0.091, dynamic 0.011, lj+ghost 0.087, lj+dynamic 0.011.
+# A ring lattice is not an equilibrium near the axis (its neighbourhoods lack an FCC
+# lattice's inversion symmetry), so the gas there stirs; measured max |v| (c = 1.18), none
+# across r = R: ghost 0.045, dynamic 0.043, adami 0.045, lj+ghost 0.042, lj+dynamic 0.042
+# (on FCC lattices cut at r = R, the gas relaxed near the wall instead: ghost 0.091, adami
+# 0.0092 by t = 0.05 but 0.071 by t = 0.2, where the rings' stays 0.046).
 @pytest.mark.parametrize(
     ("boundary", "vmax"),
     [
-        ("ghost", 0.15),
-        ("dynamic", 0.02),
-        ("adami", 0.02),  # measured 0.0092, none across r = R
-        ("lj+ghost", 0.15),
-        ("lj+dynamic", 0.02),
+        ("ghost", 0.07),
+        ("dynamic", 0.07),
+        ("adami", 0.07),
+        ("lj+ghost", 0.07),
+        ("lj+dynamic", 0.07),
         pytest.param(
             "lj",
             0.15,
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="LJ walls alone (D=1) let the gas stream into the wall layer: 664 of "
-                "3040 particles cross r=R by t=0.05, max |v| 0.66",
+                reason="LJ walls alone (D=1) let the gas stream into the wall layer: 37 of "
+                "3000 particles cross r=R by t=0.05, max |v| 0.67",
             ),
         ),
     ],
@@ -298,10 +301,9 @@ def test_gas_at_rest_stays_at_rest_in_the_pipe(boundary, vmax):
     speeds = [np.abs(f["v"][f["mobile"]]).max() for f in res.frames]
     assert max(speeds) < vmax
     assert res.leaked == 0
-    # without ghosts nothing reflects at r = R, so these walls hold by themselves (measured
-    # 0); ghost walls let 452 particles through, which their backstop puts back
-    if "ghost" not in boundary:
-        assert res.crossed == 0
+    # nothing crosses r = R by t = 0.05 (measured 0 with every wall here; on FCC lattices
+    # ghost walls let 452 particles through, which their backstop put back)
+    assert res.crossed == 0
 
 
 @pytest.mark.slow
@@ -309,8 +311,9 @@ def test_pipe_overflow_reallocates_and_matches_a_roomy_run():
     # XLA's search: its lists at capacity x1 overflow in this run, by t = 0.009 (the compiled
     # search's, which auto would pick, did not by t = 0.03: measured, 0 reallocations); the
     # compiled sums over its lists, which is faster and reallocates the same way
+    # (the FCC layout: on the rings the same lists had room to t = 0.009)
     cfg = pst.PipeShockTube(boundary="ghost", n_fluid=3000, length=0.15, window=(-0.1, 0.1),
-                            t_end=0.009, native=False)  # fmt: skip
+                            t_end=0.009, native=False, layout="fcc")  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     scene = dataclasses.replace(scene, native=native.auto())
     tight = dataclasses.replace(search, capacity_multiplier=1.0)
@@ -328,7 +331,8 @@ def test_generalised_pipe_walls_lie_on_the_finest_lattice_and_close_the_ends():
     """The generalised wall's particles on the left's lattice along the whole pipe, each of
     its side's density (the right-hand ones a quarter of the fluid's mass, so the wall holds
     the right gas's density at the left's spacing), and plates of them closing both ends."""
-    cfg = pst.PipeShockTube(boundary="adami", n_fluid=3000, length=0.15, window=(-0.1, 0.1))
+    cfg = pst.PipeShockTube(boundary="adami", n_fluid=3000, length=0.15, window=(-0.1, 0.1),
+                            layout="fcc")  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     x, m, kind = np.asarray(p.x), np.asarray(p.m), np.asarray(p.kind)
     rho, mobile = np.asarray(p.rho), np.asarray(p.mobile)
@@ -351,6 +355,40 @@ def test_generalised_pipe_walls_lie_on_the_finest_lattice_and_close_the_ends():
     np.testing.assert_allclose(np.asarray(sides.m)[r2], np.asarray(sides.m)[0])
     with pytest.raises(ValueError, match="wall_lattice must be one of"):
         pst.build(cfg.replace(wall_lattice="coarse"))
+
+
+def test_ring_layout_fits_the_pipe_and_starts_at_the_prescribed_density():
+    """The default layout: the gas on rings inside r = R and the generalised wall's first
+    ring outside it, half a spacing either side (the right-hand wall on the left's rings,
+    its planes the left's), and the masses matched so that the summation density at the
+    start, as the engine takes it, is the prescribed one away from the diaphragm and the
+    ends (on the rings' own masses it is 8 % high on the axis)."""
+    cfg = pst.PipeShockTube(boundary="adami", n_fluid=3000, length=0.15, window=(-0.1, 0.1))
+    assert cfg.layout == "rings"
+    (a_l, z_l), (a_r, z_r) = cfg.ring_spacings()
+    R = cfg.radius
+    assert R / a_l == pytest.approx(round(R / a_l)) and R / a_r == pytest.approx(round(R / a_r))
+    # the sides' number densities in the density ratio, 4
+    assert (a_r * a_r * z_r) / (a_l * a_l * z_l) == pytest.approx(4.0, rel=0.03)
+    scene, p, params, search = pst.build(cfg)
+    x, kind, mobile = np.asarray(p.x), np.asarray(p.kind), np.asarray(p.mobile)
+    r = np.hypot(x[:, 0], x[:, 1])
+    gas = (kind == bd.FLUID) & mobile
+    wall = (kind == bd.WALL) & (np.abs(x[:, 2]) < cfg.length)
+    left, right = gas & (x[:, 2] < 0), gas & (x[:, 2] > 0)
+    np.testing.assert_allclose(r[left].max(), R - a_l / 2, rtol=1e-9)
+    np.testing.assert_allclose(r[right].max(), R - a_r / 2, rtol=1e-9)
+    np.testing.assert_allclose(r[wall].min(), R + a_l / 2, rtol=1e-9)
+    planes = np.unique(np.round(x[wall & (x[:, 2] > 0), 2] / z_l - 0.5, 9))
+    np.testing.assert_allclose(planes, np.round(planes))  # the left's planes, continued
+    nbrs = integrate.allocate(scene, search, p)
+    rho = np.asarray(integrate.density_at(scene, search, p, nbrs, params).rho)
+    reach = 2 * cfg.eta * cfg.spacings()[1]
+    inner = gas & (np.abs(x[:, 2]) > reach) & (np.abs(x[:, 2]) < cfg.length - reach)
+    assert np.abs(rho[inner] / np.asarray(p.rho)[inner] - 1).max() < 0.01
+    m = np.asarray(p.m)
+    for side in (left, right):
+        assert np.ptp(m[side & inner]) / np.median(m[side & inner]) < 0.2
 
 
 @pytest.mark.slow

@@ -34,6 +34,7 @@ __all__ = [
     "fcc",
     "pipe_lattice",
     "ring_lattice",
+    "matched_masses",
 ]
 
 WATER_WALLS = ("ghost", "adami")
@@ -250,30 +251,85 @@ def pipe_lattice(z0, z1, s, radius, depth, origin_z) -> tuple[np.ndarray, np.nda
     return np.concatenate(fluid), np.concatenate(wall)
 
 
-def ring_lattice(z0: float, z1: float, s: float, radius: float, depth: float):
+def ring_lattice(z0: float, z1: float, s: float, radius: float, depth: float,
+                 s_z: float | None = None, spread_axis: bool = False):  # fmt: skip
     """Fluid and wall points of a pipe of ``radius`` along z, z in [z0, z1), on rings.
 
-    Planes stand every ``s`` along z (at z0 + s / 2 + k s); in each, ring k at radius
-    (k + 1/2) s holds round(2 pi r_k / s) points equally spaced (turned half a gap from
-    plane to plane), the rings inside r = R fluid, those out to R + ``depth`` wall.  So
-    the fluid fills the disc with the wall surface on r = R, between the last fluid ring
-    and the first wall ring (``radius`` a whole number of spacings), as a plane wall's
-    lattice does.  Returns the fluid points, the wall points, and each point's volume
-    (its ring's share of the annulus, 2 pi r_k s^2 / N_k): one list per group.
+    Planes stand every ``s_z`` along z (``s`` unless given; at z0 + s_z / 2 + k s_z, as
+    many as fit z1 - z0 rounded); in each, ring k at radius (k + 1/2) s holds
+    round(2 pi r_k / s) points equally spaced (turned half a gap from plane to plane), the
+    rings inside r = R fluid, those out to R + ``depth`` wall.  So the fluid fills the disc
+    with the wall surface on r = R, between the last fluid ring and the first wall ring
+    (``radius`` a whole number of spacings), as a plane wall's lattice does.  Returns the
+    fluid points, the wall points, and each point's volume (its ring's share of the
+    annulus, 2 pi r_k s s_z / N_k): one list per group.
+
+    The innermost ring's three points stand 0.87 s apart, closer than the rest, so the
+    summation density on the axis is 8 % high (cubic kernel, h = 1.2 s); ``spread_axis``
+    moves that ring out to where its points stand as far apart as the next ring's
+    (r_0 = 0.60 s: +2 % on the axis and the next ring), its volumes unchanged.
     """
-    zs = z0 + s * (0.5 + np.arange(int(round((z1 - z0) / s))))
+    s_z = s if s_z is None else s_z
+    zs = z0 + s_z * (0.5 + np.arange(int(round((z1 - z0) / s_z))))
     rings = (np.arange(int(np.ceil((radius + depth) / s - 0.5))) + 0.5) * s
+    if spread_axis and len(rings) > 1:  # chord of ring 0's triangle = ring 1's arc spacing
+        rings[0] = 2 * np.pi * rings[1] / max(round(2 * np.pi * rings[1] / s), 3) / np.sqrt(3)
     groups = {True: ([], []), False: ([], [])}
     for j, z in enumerate(zs):
-        for r in rings:
-            n = max(int(round(2 * np.pi * r / s)), 3)
+        for k, r in enumerate(rings):
+            n = max(int(round(2 * np.pi * (k + 0.5))), 3)
             phi = 2 * np.pi * (np.arange(n) + 0.5 * (j % 2)) / n
             pts = np.stack([r * np.cos(phi), r * np.sin(phi), np.full(n, z)], -1)
             pts_, vol = groups[r < radius]
             pts_.append(pts)
-            vol.append(np.full(n, 2 * np.pi * r * s * s / n))
+            vol.append(np.full(n, 2 * np.pi * (k + 0.5) * s * s * s_z / n))
     (fx, fv), (wx, wv) = groups[True], groups[False]
-    return np.concatenate(fx), np.concatenate(wx), np.concatenate(fv), np.concatenate(wv)
+
+    def cat(parts, shape):  # (a group may be empty: no wall rings at depth 0)
+        return np.concatenate(parts) if parts else np.zeros(shape)
+
+    return cat(fx, (0, 3)), cat(wx, (0, 3)), cat(fv, (0,)), cat(wv, (0,))
+
+
+def matched_masses(x: np.ndarray, m: np.ndarray, h: np.ndarray, rho: np.ndarray,
+                   free: np.ndarray, kern, dim: int, tol: float = 1e-3,
+                   max_iter: int = 200) -> tuple[np.ndarray, float]:  # fmt: skip
+    """Masses of the ``free`` particles such that eq. (6)'s summation density at the start is
+    the prescribed ``rho`` (host, numpy), the h held.
+
+    A lattice that is not uniform where the kernel sees it (rings about an axis) gives a
+    summation density off the prescribed one; this takes the masses from
+    rho_a = m_a W(0, h_a) + sum_b m_b W(r_ab, h_ab) (h_ab the pair mean, as
+    ``physics.summation_density``) by the fixed-point iteration
+    m_a <- m_a (rho_a^0 / rho_a)^(1/2), the other particles' masses held.  (Updating h with
+    the mass as adaptive h would makes the sweeps diverge: a heavier particle's wider kernel
+    lowers its own density.)  Returns the masses and the largest relative density error
+    left; raises if that is above ``tol`` after ``max_iter`` sweeps.
+    """
+    from scipy.spatial import cKDTree
+
+    m, h = np.array(m, float), np.asarray(h, float)
+    rows = np.nonzero(np.asarray(free, bool))[0]
+    if len(rows) == 0:
+        return m, 0.0
+    reach = kern.support * float(np.max(h))
+    # every (free row, particle) pair within reach, the self pair included (r = 0, h_aa = h_a)
+    near = cKDTree(x[rows]).sparse_distance_matrix(cKDTree(x), reach, output_type="ndarray")
+    a, b, r = rows[near["i"]], near["j"], near["v"]
+    missing = rows[np.bincount(near["i"], a == b, len(rows)) == 0]  # (zero distances kept?)
+    a, b = np.concatenate([a, missing]), np.concatenate([b, missing])
+    r = np.concatenate([r, np.zeros(len(missing))])
+    w = np.asarray(kern.w(r, 0.5 * (h[a] + h[b]), dim))
+    err = np.inf
+    for _ in range(max_iter):
+        got = np.bincount(a, m[b] * w, len(x))[rows]
+        err = float(np.max(np.abs(got / rho[rows] - 1)))
+        if err <= tol:
+            break
+        m[rows] *= np.sqrt(rho[rows] / got)  # (the square root damps the sweeps)
+    if err > tol:
+        raise RuntimeError(f"matched_masses: density error {err:.2e} after {max_iter} sweeps")
+    return m, err
 
 
 def water_under_steam(y: np.ndarray, level: float, top: float, rho_water: float,

@@ -2,16 +2,20 @@
 
 Layout (z is the pipe axis, the diaphragm at z = 0, the pipe z in [-0.6, 0.6]):
 
-* fluid particles on face-centred-cubic lattices, all of one mass; the left lattice has 4x
-  the number density of the right one (the 4:1 density ratio of the 1D problem), so the
-  spacing ratio is 4^(1/3) in 3D.  (A literal 4:1 spacing ratio with equal masses would be
-  a 64:1 density ratio.)  In each lattice plane the points nearest the axis are fluid, as
-  many as fill the disc pi R^2 at one per s^3 (s = (m / rho)^(1/3), the local spacing), so
-  the fluid's volume ends at the wall surface r = R and its mean density is the given one;
+* fluid particles on rings about the axis (``layout="rings"``, the default;
+  ``common.ring_lattice``): R a whole number of ring spacings on each side, the last fluid
+  ring half a spacing inside r = R and the wall's first ring half a spacing outside it, so
+  the wall surface is smooth and exactly at R.  The left has 4x the number density of the
+  right (the 4:1 density ratio of the 1D problem: a_R / a_L near 4^(1/3), the planes spaced
+  to make up the rest), each particle's mass its point's volume times rho, matched so that
+  the summation density at the start is the prescribed one (``common.matched_masses``).
+  ``layout="fcc"`` lays face-centred-cubic lattices cut at r = R instead, all of one mass:
+  in each plane the points nearest the axis are fluid, as many as fill the disc pi R^2 at
+  one per s^3, so the fluid's volume ends at r = R and its mean density is the given one;
 * beyond each end, a layer of fixed fluid particles in the initial state (as the 1D
   ``ends="fixed"``), as deep as the kernel support, so the ends neither expand nor leak;
 * wall particles (for ``lj``, ``dynamic`` and ``adami``, the generalised wall of Adami et
-  al. 2012, ``Walls.extrapolate``): the next lattice points outwards, as thick as the
+  al. 2012, ``Walls.extrapolate``): the next lattice points (rings) outwards, as thick as the
   kernel support for ``dynamic`` and ``adami`` and two spacings for ``lj`` alone; ``ghost``
   mirrors the fluid across r = R and needs no wall particles (and reflects particles that
   cross r = R, counting them).  With every treatment the end planes z = +-L reflect
@@ -40,7 +44,7 @@ from ..eos import IdealGas
 from ..scene import Scene
 from ..state import Params, Particles
 from . import shock_tube as st
-from .common import pipe_lattice
+from .common import matched_masses, pipe_lattice, ring_lattice
 
 __all__ = [
     "PipeShockTube",
@@ -55,6 +59,7 @@ __all__ = [
 
 BOUNDARIES = ("ghost", "dynamic", "adami", "lj", "lj+ghost", "lj+dynamic")
 WALL_LATTICES = ("sides", "fine")
+LAYOUTS = ("rings", "fcc")
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,16 @@ class PipeShockTube:
         lattice continued outwards (the right's gaps let 40 of 4 956 particles of the left
         gas beyond r = R at scale 0.1).  With ``adami`` the ends are closed by plates of
         wall particles on the same lattice, instead of fixed fluid layers.
+    layout : ``"rings"`` (the default): each side on rings about the axis
+        (``common.ring_lattice``: R a whole number of radial spacings, the wall surface
+        r = R between the last fluid ring and the first wall ring, each particle's mass its
+        point's volume times rho); the left's rings R / k_L apart with planes as far apart,
+        the right's R / k_R with k_R = k_L / 4^(1/3) rounded and planes spaced for the 4:1
+        number-density ratio (``ring_spacings``).  ``"fcc"``: face-centred-cubic lattices
+        cut at r = R, all particles of one mass (``common.pipe_lattice``); the cut leaves
+        the wall's inner surface rough at the scale of a spacing, and outer-ring gas at rest
+        settles into its hollows (859 of 50 068 beyond r = R by t = 0.2 at the default size
+        with generalised walls).
     native : jsph's compiled neighbour search (``GridNeighbours(native=True)``: the same
         lists, a rebuild about 15x faster) and compiled pair sums (``Scene.native``: every
         wall model's terms, LJ's eq. 12 and the generalised walls' extrapolation
@@ -116,6 +131,7 @@ class PipeShockTube:
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
     backstop: bool | None = None
     wall_lattice: str = "fine"
+    layout: str = "rings"
 
     def reference(self) -> st.ShockTube:
         """The 1D Riemann problem of this tube, on the same window (for exact profiles)."""
@@ -151,13 +167,15 @@ class PipeShockTube:
                 f"n_fluid x scale must be at least 100, got {self.n_fluid * self.scale:g}"
             )
         kernels.get(self.kernel)
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
         if self.wall_lattice not in WALL_LATTICES:
             raise ValueError(
                 f"wall_lattice must be one of {WALL_LATTICES}, got {self.wall_lattice!r}"
             )
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be float32 or float64, got {self.dtype!r}")
-        s_r = self.spacings()[1]
+        s_r = self.fcc_spacings()[1]
         if self.radius < 2 * s_r:
             raise ValueError(
                 f"radius={self.radius} holds under two right-hand spacings ({s_r:.3g}): "
@@ -167,7 +185,36 @@ class PipeShockTube:
             raise ValueError(f"window must lie inside the pipe, got {self.window}")
 
     def spacings(self) -> tuple[float, float]:
-        """(s_L, s_R): the cube root of the volume per particle on each side."""
+        """(s_L, s_R): the cube root of the volume per particle on each side, of the layout."""
+        if self.layout == "fcc":
+            return self.fcc_spacings()
+        (a_l, z_l), (a_r, z_r) = self.ring_spacings()
+        return (a_l * a_l * z_l) ** (1 / 3), (a_r * a_r * z_r) ** (1 / 3)
+
+    def ring_spacings(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((a_L, z_L), (a_R, z_R)): the ring layout's radial (and arc) spacing and its
+        planes' axial spacing on each side.
+
+        a_L = R / k_L with k_L the whole number nearest R / s_L (``fcc_spacings``), planes
+        as far apart (rounded so that whole planes fill the length); a_R = R / k_R with k_R
+        nearest k_L / ratio^(1/3) (ratio = rho_L / rho_R), and z_R such that a_R^2 z_R =
+        ratio a_L^2 z_L: the sides' number densities stand in the density ratio, as with
+        equal masses, though k_R is a whole number.
+        """
+        s_l, _ = self.fcc_spacings()
+        R, L = self.radius, self.length
+        ratio = self.left[0] / self.right[0]
+        k_l = max(round(R / s_l), 2)
+        k_r = max(round(k_l / ratio ** (1 / 3)), 2)
+        a_l, a_r = R / k_l, R / k_r
+        z_l = L / max(round(L / a_l), 1)
+        z_r = ratio * a_l * a_l * z_l / (a_r * a_r)
+        z_r = L / max(round(L / z_r), 1)
+        return (a_l, z_l), (a_r, z_r)
+
+    def fcc_spacings(self) -> tuple[float, float]:
+        """(s_L, s_R) of the FCC layout: the cube root of the volume per particle that puts
+        ``n_fluid`` x ``scale`` particles in the pipe at the density ratio."""
         n = self.n_fluid * self.scale
         ratio = self.left[0] / self.right[0]  # number-density ratio (equal masses)
         vol = self.length * math.pi * self.radius**2
@@ -222,44 +269,75 @@ def build(cfg: PipeShockTube):
     tr = cfg.treatments
     layered = bool(tr & {"dynamic", "adami"})  # wall layers as deep as the kernel support
     thick = kern.support * 1.05 if layered else 2.0  # in h, or in spacings
-    groups = []  # (points, rho, e, h, mobile, kind, mass)
-    a_l, a_r = s_l * 4 ** (1 / 3), s_r * 4 ** (1 / 3)
-    z_l, z_r = -a_l / 4, a_r / 4  # lattice planes a quarter cube off the diaphragm
+    groups = []  # (points, rho, e, h, mobile, kind, mass): scalars or one per point
     # the generalised wall: on the finest fluid lattice (the left's) along the whole pipe,
     # and closing the ends too (else fixed fluid); the other walls continue each side's
     fine = "adami" in tr and cfg.wall_lattice == "fine"
     ends = "adami" in tr
-
-    def add(z0, z1, s, rho, p_gas, h, mobile, origin_z):
-        depth = thick * (h if layered else s) if layered or "lj" in tr else 0.0
-        fluid, wall = pipe_lattice(z0, z1, s, R, depth, origin_z)
-        sw, inner = s, fluid  # the walls' lattice spacing, and its points inside r = R
-        if fine and s != s_l:
-            sw = s_l
-            inner, wall = pipe_lattice(z0, z1, sw, R, depth, z_l)
-        e = p_gas / ((cfg.gamma - 1) * rho)
-        # wall particles of this side's density and h on the walls' lattice: mass rho sw^3
-        w = (rho, e, h, False, WALL, rho * sw**3)
-        if not mobile and ends:  # an end plate: the wall model across the disc as well
-            groups.append((inner, *w))
-        else:
-            groups.append((fluid, rho, e, h, mobile, FLUID, rho * s**3))
-        if depth > 0:
-            groups.append((wall, *w))
-
     cap_l, cap_r = kern.support * h_l * 1.1, kern.support * h_r * 1.1
-    add(-L, 0.0, s_l, rl, pl, h_l, True, z_l)
-    add(0.0, L, s_r, rr, pr, h_r, True, z_r)
-    add(-L - cap_l, -L, s_l, rl, pl, h_l, False, z_l)
-    add(L, L + cap_r, s_r, rr, pr, h_r, False, z_r)
+    if cfg.layout == "fcc":
+        a_l, a_r = s_l * 4 ** (1 / 3), s_r * 4 ** (1 / 3)
+        z_l, z_r = -a_l / 4, a_r / 4  # lattice planes a quarter cube off the diaphragm
+
+        def lattice(z0, z1, s, depth, origin_z):
+            fluid, wall = pipe_lattice(z0, z1, s, R, depth, origin_z)
+            return fluid, wall, np.full(len(fluid), s**3), np.full(len(wall), s**3)
+
+        sides = {  # side: (its spacing, its lattice of (z0, z1, wall depth))
+            "l": (s_l, lambda z0, z1, d: lattice(z0, z1, s_l, d, z_l)),
+            "r": (s_r, lambda z0, z1, d: lattice(z0, z1, s_r, d, z_r)),
+        }
+        spans = {"l": (-L - cap_l, -L), "r": (L, L + cap_r)}
+    else:
+        (ra_l, rz_l), (ra_r, rz_r) = cfg.ring_spacings()
+
+        def rings(a, az):
+            return lambda z0, z1, d: ring_lattice(z0, z1, a, R, d, s_z=az, spread_axis=True)
+
+        sides = {"l": (s_l, rings(ra_l, rz_l)), "r": (s_r, rings(ra_r, rz_r))}
+        # the end layers in whole planes (of the fine lattice's planes where that lays them)
+        nz_l = math.ceil(cap_l / rz_l)
+        nz_r = math.ceil(cap_r / (rz_l if fine else rz_r))
+        spans = {"l": (-L - nz_l * rz_l, -L), "r": (L, L + nz_r * (rz_l if fine else rz_r))}
+
+    def add(side, z0, z1, rho, p_gas, h, mobile):
+        s, lay = sides[side]
+        depth = thick * (h if layered else s) if layered or "lj" in tr else 0.0
+        e = p_gas / ((cfg.gamma - 1) * rho)
+        fluid, wall, vf, vw = lay(z0, z1, depth)
+        inner, vi = fluid, vf  # the walls' lattice's points inside r = R
+        if fine and side == "r":  # the right's walls on the left's (finer) lattice
+            inner, wall, vi, vw = sides["l"][1](z0, z1, depth)
+        # wall particles of this side's density and h on the walls' lattice: mass rho V
+        if not mobile and ends:  # an end plate: the wall model across the disc as well
+            groups.append((inner, rho, e, h, False, WALL, rho * vi))
+        else:
+            groups.append((fluid, rho, e, h, mobile, FLUID, rho * vf))
+        if depth > 0:
+            groups.append((wall, rho, e, h, False, WALL, rho * vw))
+
+    add("l", -L, 0.0, rl, pl, h_l, True)
+    add("r", 0.0, L, rr, pr, h_r, True)
+    add("l", *spans["l"], rl, pl, h_l, False)
+    add("r", *spans["r"], rr, pr, h_r, False)
     # order: fluid (mobile, then fixed ends), then walls
     groups.sort(key=lambda g: (g[5], not g[4]))
     x = np.concatenate([g[0] for g in groups])
 
     def per(i):
-        return np.concatenate([np.full(len(g[0]), g[i]) for g in groups])
+        return np.concatenate([np.broadcast_to(g[i], (len(g[0]),)) for g in groups])
 
     rho, e, h, mobile, kind, mass = per(1), per(2), per(3), per(4).astype(bool), per(5), per(6)
+    if cfg.layout == "rings":
+        # the moving gas's masses such that its summation density at the start is
+        # the prescribed one: the rings near the axis stand closer than a spacing.  Not
+        # within a kernel's reach of the diaphragm (the jump the summation smooths is the
+        # problem's) or of the ends, nor where the wall is not particles deep enough to complete the
+        # kernel (ghost images, LJ's two spacings): there the gas keeps its lattice masses
+        free = (kind == FLUID) & mobile & (np.abs(x[:, 2]) > supp) & (np.abs(x[:, 2]) < L - supp)
+        if not layered:
+            free &= np.hypot(x[:, 0], x[:, 1]) < R - supp
+        mass, _ = matched_masses(x, mass, h.astype(float), rho, free, kern, 3)
     particles = Particles.create(
         x=jnp.asarray(x, dtype),
         v=jnp.zeros(x.shape, dtype),
