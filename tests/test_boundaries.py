@@ -227,9 +227,11 @@ def test_wall_options_are_checked_before_compiling():
 
 def test_backstop_crossings_are_counted_before_the_reflection():
     """Ghost walls in a pipe of gas at rest: the backstop puts back what crosses r = R
-    (leaked 0), and ``crossed`` counts those particles before it acted (measured: 84)."""
+    (leaked 0), and ``crossed`` counts those particles before it acted (measured: 84, on the
+    FCC layout; on rings none crosses by t = 0.02)."""
     cfg = pst.PipeShockTube(boundary="ghost", left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0),
-                            n_fluid=1000, length=0.1, window=(-0.05, 0.05), t_end=0.02)  # fmt: skip
+                            n_fluid=1000, length=0.1, window=(-0.05, 0.05), t_end=0.02,
+                            layout="fcc")  # fmt: skip
     scene, p, params, search = pst.build(cfg)
     res = integrate.run(scene, p, params, t_end=cfg.t_end, search=search)
     assert res.leaked == 0 and res.reflections > 0
@@ -393,12 +395,13 @@ def test_ring_layout_fits_the_pipe_and_starts_at_the_prescribed_density():
 
 @pytest.mark.slow
 def test_reduced_pipe_shock_tube_holds_and_captures_the_shock():
-    """The pipe at a tenth of the default size (4 956 moving fluid particles) with its
-    default wall and nothing putting particles back: none crosses r = R or an end plane,
-    and the core is within 1.5x of the 1D run at the same axial resolution.
+    """The pipe at a tenth of the default size (3 132 moving fluid particles on rings) with
+    its default wall and nothing putting particles back: none crosses r = R or an end
+    plane, and the core is within 1.5x of the 1D run at the same axial resolution.
 
-    Measured (generalised walls, 2026-12-20): crossed 0; core L1 rho, v, p, e 0.0062,
-    0.0089, 0.0072, 0.011; velocity plateau 1.0 % from u*.
+    Measured (generalised walls, rings, 2026-12-21): crossed 0; core L1 rho, v, p, e 0.0149,
+    0.0236, 0.0180, 0.0242; velocity plateau 1.9 % from u*.  (On FCC, 4 956 particles:
+    0.0062, 0.0089, 0.0072, 0.011, plateau 1.0 %.)
     """
     res = pst.run(pst.PipeShockTube(scale=0.1, backstop=False))
     assert res["crossed"] == 0 and res["leaked"] == 0
