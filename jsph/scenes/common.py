@@ -3,10 +3,12 @@
 ``water_box`` lays water in an open tank (the tank and the dam break) with ghost or
 generalised walls, ``wall_lattice`` lays the wall particles around a box (the gas box and
 the tank), ``ghost_box_search`` sizes the search of a walled box (every water and two-phase
-box), ``check_water_terms`` validates the dissipation options of a water configuration, and
+box), ``check_water_terms`` validates the dissipation options of a water configuration,
 ``interpenetrated`` counts the particles that crossed into another fluid (the two-phase
-scenes), and ``pipe_lattice`` (on ``fcc``) and ``ring_lattice`` lay a pipe's fluid and wall
-particles (the pipe scenes).  A scene imports these from here, never from a sibling scene.
+scenes), ``pipe_lattice`` (on ``fcc``) and ``ring_lattice`` lay a pipe's fluid and wall
+particles (the pipe scenes), and ``matched_masses`` sets the masses of a lattice whose
+summation density is off the prescribed one (the rings).  A scene imports these from here,
+never from a sibling scene.
 """
 
 from __future__ import annotations
@@ -302,7 +304,7 @@ def matched_masses(x: np.ndarray, m: np.ndarray, h: np.ndarray, rho: np.ndarray,
     rho_a = m_a W(0, h_a) + sum_b m_b W(r_ab, h_ab) (h_ab the pair mean, as
     ``physics.summation_density``) by the fixed-point iteration
     m_a <- m_a (rho_a^0 / rho_a)^(1/2), the other particles' masses held.  (Updating h with
-    the mass as adaptive h would makes the sweeps diverge: a heavier particle's wider kernel
+    the mass, as adaptive h would, makes the sweeps diverge: a heavier particle's wider kernel
     lowers its own density.)  Returns the masses and the largest relative density error
     left; raises if that is above ``tol`` after ``max_iter`` sweeps.
     """
@@ -316,7 +318,8 @@ def matched_masses(x: np.ndarray, m: np.ndarray, h: np.ndarray, rho: np.ndarray,
     # every (free row, particle) pair within reach, the self pair included (r = 0, h_aa = h_a)
     near = cKDTree(x[rows]).sparse_distance_matrix(cKDTree(x), reach, output_type="ndarray")
     a, b, r = rows[near["i"]], near["j"], near["v"]
-    missing = rows[np.bincount(near["i"], a == b, len(rows)) == 0]  # (zero distances kept?)
+    # the self pairs, should sparse_distance_matrix leave out a zero distance
+    missing = rows[np.bincount(near["i"], a == b, len(rows)) == 0]
     a, b = np.concatenate([a, missing]), np.concatenate([b, missing])
     r = np.concatenate([r, np.zeros(len(missing))])
     w = np.asarray(kern.w(r, 0.5 * (h[a] + h[b]), dim))
