@@ -274,12 +274,12 @@ def ring_lattice(z0: float, z1: float, s: float, radius: float, depth: float,
     s_z = s if s_z is None else s_z
     zs = z0 + s_z * (0.5 + np.arange(int(round((z1 - z0) / s_z))))
     rings = (np.arange(int(np.ceil((radius + depth) / s - 0.5))) + 0.5) * s
+    counts = [max(int(round(2 * np.pi * (k + 0.5))), 3) for k in range(len(rings))]
     if spread_axis and len(rings) > 1:  # chord of ring 0's triangle = ring 1's arc spacing
-        rings[0] = 2 * np.pi * rings[1] / max(round(2 * np.pi * rings[1] / s), 3) / np.sqrt(3)
+        rings[0] = 2 * np.pi * rings[1] / counts[1] / np.sqrt(3)
     groups = {True: ([], []), False: ([], [])}
     for j, z in enumerate(zs):
-        for k, r in enumerate(rings):
-            n = max(int(round(2 * np.pi * (k + 0.5))), 3)
+        for k, (r, n) in enumerate(zip(rings, counts, strict=True)):
             phi = 2 * np.pi * (np.arange(n) + 0.5 * (j % 2)) / n
             pts = np.stack([r * np.cos(phi), r * np.sin(phi), np.full(n, z)], -1)
             pts_, vol = groups[r < radius]
@@ -315,13 +315,10 @@ def matched_masses(x: np.ndarray, m: np.ndarray, h: np.ndarray, rho: np.ndarray,
     if len(rows) == 0:
         return m, 0.0
     reach = kern.support * float(np.max(h))
-    # every (free row, particle) pair within reach, the self pair included (r = 0, h_aa = h_a)
+    # every (free row, particle) pair within reach, the self pair included (r = 0, h_aa = h_a:
+    # sparse_distance_matrix keeps zero distances)
     near = cKDTree(x[rows]).sparse_distance_matrix(cKDTree(x), reach, output_type="ndarray")
     a, b, r = rows[near["i"]], near["j"], near["v"]
-    # the self pairs, should sparse_distance_matrix leave out a zero distance
-    missing = rows[np.bincount(near["i"], a == b, len(rows)) == 0]
-    a, b = np.concatenate([a, missing]), np.concatenate([b, missing])
-    r = np.concatenate([r, np.zeros(len(missing))])
     w = np.asarray(kern.w(r, 0.5 * (h[a] + h[b]), dim))
     err = np.inf
     for _ in range(max_iter):

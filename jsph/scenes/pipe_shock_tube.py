@@ -296,9 +296,9 @@ def build(cfg: PipeShockTube):
 
         sides = {"l": (s_l, rings(ra_l, rz_l)), "r": (s_r, rings(ra_r, rz_r))}
         # the end layers in whole planes (of the fine lattice's planes where that lays them)
-        nz_l = math.ceil(cap_l / rz_l)
-        nz_r = math.ceil(cap_r / (rz_l if fine else rz_r))
-        spans = {"l": (-L - nz_l * rz_l, -L), "r": (L, L + nz_r * (rz_l if fine else rz_r))}
+        dz_r = rz_l if fine else rz_r
+        spans = {"l": (-L - math.ceil(cap_l / rz_l) * rz_l, -L),
+                 "r": (L, L + math.ceil(cap_r / dz_r) * dz_r)}  # fmt: skip
 
     def add(side, z0, z1, rho, p_gas, h, mobile):
         s, lay = sides[side]
@@ -337,7 +337,7 @@ def build(cfg: PipeShockTube):
         free = (kind == FLUID) & mobile & (np.abs(x[:, 2]) > supp) & (np.abs(x[:, 2]) < L - supp)
         if not layered:
             free &= np.hypot(x[:, 0], x[:, 1]) < R - supp
-        mass, _ = matched_masses(x, mass, h.astype(float), rho, free, kern, 3)
+        mass, _ = matched_masses(x, mass, h, rho, free, kern, 3)
     particles = Particles.create(
         x=jnp.asarray(x, dtype),
         v=jnp.zeros(x.shape, dtype),
