@@ -26,7 +26,7 @@ from jsph.scenes import pipe_shock_tube as pst  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/experiments"))
-    ap.add_argument("--layout", choices=pst.LAYOUTS, default="rings")
+    ap.add_argument("--layout", choices=pst.LAYOUTS, default="cored")
     args = ap.parse_args()
     t0 = time.perf_counter()
     cfg = pst.PipeShockTube(left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0), backstop=False,

@@ -51,7 +51,7 @@ def _wall(spec: str) -> tuple[str, float]:
     return boundary, float(d) if d else 1.0
 
 
-def pipe_shock(spec: str, scale: float, with_1d: bool = False, layout: str = "rings") -> dict:
+def pipe_shock(spec: str, scale: float, with_1d: bool = False, layout: str = "cored") -> dict:
     boundary, wall_d = _wall(spec)
     cfg = pst.PipeShockTube(boundary=boundary, scale=scale, backstop=False, wall_d=wall_d,
                             layout=layout)  # fmt: skip
@@ -78,7 +78,7 @@ def pipe_shock(spec: str, scale: float, with_1d: bool = False, layout: str = "ri
     }
 
 
-def pipe_rest(spec: str, t_end: float = 0.2, layout: str = "rings") -> dict:
+def pipe_rest(spec: str, t_end: float = 0.2, layout: str = "cored") -> dict:
     boundary, wall_d = _wall(spec)
     cfg = pst.PipeShockTube(
         boundary=boundary, left=(1.0, 0.0, 1.0), right=(1.0, 0.0, 1.0), n_fluid=3000,
@@ -169,8 +169,8 @@ def main() -> None:
     ap.add_argument("--with-1d", action="store_true", help="and its 1D reference run")
     ap.add_argument("--name", default="walls_pipe", help="stem of the files written")
     ap.add_argument("--tables", action="store_true", help="only remake the tables from the JSON")
-    ap.add_argument("--layout", choices=pst.LAYOUTS, default="rings",
-                    help="the pipe's particle layout (rings)")  # fmt: skip
+    ap.add_argument("--layout", choices=pst.LAYOUTS, default="cored",
+                    help="the pipe's particle layout (cored)")  # fmt: skip
     args = ap.parse_args()
     for spec in args.walls:  # bad input refused before anything runs
         boundary, _ = _wall(spec)

@@ -1260,9 +1260,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="put back particles that cross the end planes (and r = R with ghost "
                    "walls) and count them; off: nothing does, the leak shows (default: on "
                    "with ghost walls, which need it, off with the others)")  # fmt: skip
-    p.add_argument("--layout", choices=("rings", "fcc"),
-                   help="the gas on rings about the axis, the wall surface smooth at r = R "
-                   "(rings, the default), or on FCC lattices cut at r = R (fcc)")  # fmt: skip
+    p.add_argument("--layout", choices=("cored", "rings", "fcc"),
+                   help="the gas on three rings about the axis, the wall surface smooth at "
+                   "r = R, round an FCC core (cored, the default); on rings all the way in "
+                   "(rings); or on FCC lattices cut at r = R (fcc)")  # fmt: skip
     p.add_argument("--no-1d", action="store_true", help="skip the 1D reference run")
     p.add_argument("--frames", type=int, default=11, help="frames kept, evenly in time (11)")
     _add_restart_option(p)

@@ -360,13 +360,13 @@ def test_generalised_pipe_walls_lie_on_the_finest_lattice_and_close_the_ends():
 
 
 def test_ring_layout_fits_the_pipe_and_starts_at_the_prescribed_density():
-    """The default layout: the gas on rings inside r = R and the generalised wall's first
-    ring outside it, half a spacing either side (the right-hand wall on the left's rings,
-    its planes the left's), and the masses matched so that the summation density at the
+    """The rings: the gas on rings inside r = R and the generalised wall's first ring
+    outside it, half a spacing either side (the right-hand wall on the left's rings, its
+    planes the left's), and the masses matched so that the summation density at the
     start, as the engine takes it, is the prescribed one away from the diaphragm and the
     ends (on the rings' own masses it is 8 % high on the axis)."""
-    cfg = pst.PipeShockTube(boundary="adami", n_fluid=3000, length=0.15, window=(-0.1, 0.1))
-    assert cfg.layout == "rings"
+    cfg = pst.PipeShockTube(boundary="adami", n_fluid=3000, length=0.15, window=(-0.1, 0.1),
+                            layout="rings")  # fmt: skip
     (a_l, z_l), (a_r, z_r) = cfg.ring_spacings()
     R = cfg.radius
     assert R / a_l == pytest.approx(round(R / a_l)) and R / a_r == pytest.approx(round(R / a_r))
@@ -393,11 +393,67 @@ def test_ring_layout_fits_the_pipe_and_starts_at_the_prescribed_density():
         assert np.ptp(m[side & inner]) / np.median(m[side & inner]) < 0.2
 
 
+def test_cored_layout_puts_an_fcc_core_inside_three_rings():
+    """The default layout: the three rings next to the wall as in the ring layout, inside
+    them an FCC core at the rings' number density (a lattice, so the gas at rest on it is
+    in equilibrium, as near the axis rings are not), and the summation density at the start
+    the prescribed one.  Where the core would be under two ring spacings across (the right
+    side here: four rings) the side is rings throughout."""
+    cfg = pst.PipeShockTube(boundary="adami", n_fluid=6000, length=0.15, window=(-0.1, 0.1))
+    assert cfg.layout == "cored"
+    (a_l, z_l), (a_r, z_r) = cfg.ring_spacings()
+    R = cfg.radius
+    k_l, k_r = round(R / a_l), round(R / a_r)
+    assert (k_l, k_r) == (6, 4)
+    scene, p, params, search = pst.build(cfg)
+    x, kind, mobile = np.asarray(p.x), np.asarray(p.kind), np.asarray(p.mobile)
+    r = np.hypot(x[:, 0], x[:, 1])
+    gas = (kind == bd.FLUID) & mobile
+    left, right = gas & (x[:, 2] < 0), gas & (x[:, 2] > 0)
+    r_c = (k_l - pst.OUTER_RINGS) * a_l
+    # the rings: at (k + 1/2) a, the outer three on the left, all four on the right
+    ring_l = (np.arange(k_l - pst.OUTER_RINGS, k_l) + 0.5) * a_l
+    on_ring = np.isclose(r[left, None], ring_l[None], rtol=1e-9, atol=0).any(axis=1)
+    np.testing.assert_array_equal(on_ring, r[left] > r_c)
+    ring_r = (np.arange(1, k_r) + 0.5) * a_r  # (ring 0 is spread: not at a / 2)
+    assert np.isclose(r[right & (r > a_r)][:, None], ring_r[None], rtol=1e-9, atol=0).any(1).all()
+    # the core: the FCC lattice of the rings' number density, its bond a_c / sqrt(2) (but
+    # stretched along z, 0.5 % here, so that L holds a whole number of its planes), its
+    # planes half their spacing dz off the diaphragm and the end
+    s_c = (a_l * a_l * z_l) ** (1 / 3)
+    core = left & (r < r_c - s_c) & (np.abs(x[:, 2] + 0.05) < 0.02)
+    d = np.linalg.norm(x[core][:, None] - x[left][None], axis=-1)
+    d[d == 0] = np.inf
+    a_c = s_c * 4 ** (1 / 3)
+    np.testing.assert_allclose(d.min(axis=1), a_c / np.sqrt(2), rtol=6e-3)
+    planes = np.unique(np.round(x[left & (r < r_c - s_c), 2], 12))
+    dz = np.diff(planes)
+    np.testing.assert_allclose(dz, dz[0], rtol=1e-9)
+    np.testing.assert_allclose(dz[0], cfg.length / round(2 * cfg.length / a_c), rtol=1e-9)
+    np.testing.assert_allclose([planes[0] + cfg.length, -planes[-1]], dz[0] / 2, rtol=1e-9)
+    n_core = np.sum(left & (r < r_c))
+    assert n_core * s_c**3 == pytest.approx(np.pi * r_c**2 * cfg.length, rel=0.02)
+    # the summation density at the start as the engine takes it (adaptive h): on the
+    # right's rings within 1 %; on the left, where the core's cut edge meets the first
+    # ring and the masses are matched up to 42 % off the lattice's, within 5 %, 1 % on
+    # average (measured: 0.6 % on the right; 4.2 %, mean 0.7 %, masses 0.58-1.36 on the left)
+    nbrs = integrate.allocate(scene, search, p)
+    rho = np.asarray(integrate.density_at(scene, search, p, nbrs, params).rho)
+    reach = 2 * cfg.eta * cfg.spacings()[1]
+    inner = gas & (np.abs(x[:, 2]) > reach) & (np.abs(x[:, 2]) < cfg.length - reach)
+    err = np.abs(rho / np.asarray(p.rho) - 1)
+    assert err[inner & right].max() < 0.01
+    assert err[inner & left].max() < 0.05 and err[inner & left].mean() < 0.01
+    m = np.asarray(p.m)[inner & left] / (cfg.left[0] * a_l * a_l * z_l)
+    assert 0.5 < m.min() and m.max() < 1.5
+
+
 @pytest.mark.slow
 def test_reduced_pipe_shock_tube_holds_and_captures_the_shock():
-    """The pipe at a tenth of the default size (3 132 moving fluid particles on rings) with
-    its default wall and nothing putting particles back: none crosses r = R or an end
-    plane, and the core is within 1.5x of the 1D run at the same axial resolution.
+    """The pipe at a tenth of the default size (3 132 moving fluid particles: the default
+    layout is rings throughout at this size, too narrow for a core) with its default wall
+    and nothing putting particles back: none crosses r = R or an end plane, and the core is
+    within 1.5x of the 1D run at the same axial resolution.
 
     Measured (generalised walls, rings, 2026-12-21): crossed 0; core L1 rho, v, p, e 0.0149,
     0.0236, 0.0180, 0.0242; velocity plateau 1.9 % from u*.  (On FCC, 4 956 particles:

@@ -294,8 +294,8 @@ def ring_lattice(z0: float, z1: float, s: float, radius: float, depth: float,
 
 
 def matched_masses(x: np.ndarray, m: np.ndarray, h: np.ndarray, rho: np.ndarray,
-                   free: np.ndarray, kern, dim: int, tol: float = 1e-3,
-                   max_iter: int = 200) -> tuple[np.ndarray, float]:  # fmt: skip
+                   free: np.ndarray, kern, dim: int, tol: float = 1e-3, max_iter: int = 1000,
+                   accept: float = 1e-2) -> tuple[np.ndarray, float]:  # fmt: skip
     """Masses of the ``free`` particles such that eq. (6)'s summation density at the start is
     the prescribed ``rho`` (host, numpy), the h held.
 
@@ -305,8 +305,10 @@ def matched_masses(x: np.ndarray, m: np.ndarray, h: np.ndarray, rho: np.ndarray,
     ``physics.summation_density``) by the fixed-point iteration
     m_a <- m_a (rho_a^0 / rho_a)^(1/2), the other particles' masses held.  (Updating h with
     the mass, as adaptive h would, makes the sweeps diverge: a heavier particle's wider kernel
-    lowers its own density.)  Returns the masses and the largest relative density error
-    left; raises if that is above ``tol`` after ``max_iter`` sweeps.
+    lowers its own density.)  Sweeps until the largest relative density error is under
+    ``tol``, or for ``max_iter`` sweeps, and returns the masses and that error; raises if it
+    is still above ``accept`` (with the Gaussian kernel the sweeps stall at 1.8e-3 in the
+    pipe's cored layout: no positive masses match its wide kernel exactly there).
     """
     from scipy.spatial import cKDTree
 
@@ -327,7 +329,7 @@ def matched_masses(x: np.ndarray, m: np.ndarray, h: np.ndarray, rho: np.ndarray,
         if err <= tol:
             break
         m[rows] *= np.sqrt(rho[rows] / got)  # (the square root damps the sweeps)
-    if err > tol:
+    if err > accept:
         raise RuntimeError(f"matched_masses: density error {err:.2e} after {max_iter} sweeps")
     return m, err
 

@@ -2,16 +2,20 @@
 
 Layout (z is the pipe axis, the diaphragm at z = 0, the pipe z in [-0.6, 0.6]):
 
-* fluid particles on rings about the axis (``layout="rings"``, the default;
-  ``common.ring_lattice``): R a whole number of ring spacings on each side, the last fluid
+* fluid particles on three rings about the axis next to the wall, and inside them a
+  face-centred-cubic core (``layout="cored"``, the default).  The rings
+  (``common.ring_lattice``): R a whole number of ring spacings on each side, the last fluid
   ring half a spacing inside r = R and the wall's first ring half a spacing outside it, so
-  the wall surface is smooth and exactly at R.  The left has 4x the number density of the
-  right (the 4:1 density ratio of the 1D problem: a_R / a_L near 4^(1/3), the planes spaced
-  to make up the rest), each particle's mass its point's volume times rho, matched so that
-  the summation density at the start is the prescribed one (``common.matched_masses``).
-  ``layout="fcc"`` lays face-centred-cubic lattices cut at r = R instead, all of one mass:
-  in each plane the points nearest the axis are fluid, as many as fill the disc pi R^2 at
-  one per s^3, so the fluid's volume ends at r = R and its mean density is the given one;
+  the wall surface is smooth and exactly at R.  The core (``common.pipe_lattice``) fills
+  the disc inside the rings at their number density; it has the lattice's symmetry that
+  rings lack near the axis, so gas at rest there stays at rest.  The left has 4x the number
+  density of the right (the 4:1 density ratio of the 1D problem: a_R / a_L near 4^(1/3),
+  the planes spaced to make up the rest), each particle's mass its point's volume times
+  rho, matched so that the summation density at the start is the prescribed one
+  (``common.matched_masses``).  ``layout="rings"`` lays rings all the way in;
+  ``layout="fcc"`` lays face-centred-cubic lattices cut at r = R, all of one mass: in each
+  plane the points nearest the axis are fluid, as many as fill the disc pi R^2 at one per
+  s^3, so the fluid's volume ends at r = R and its mean density is the given one;
 * beyond each end, a layer of fixed fluid particles in the initial state (as the 1D
   ``ends="fixed"``), as deep as the kernel support, so the ends neither expand nor leak;
 * wall particles (for ``lj``, ``dynamic`` and ``adami``, the generalised wall of Adami et
@@ -59,7 +63,8 @@ __all__ = [
 
 BOUNDARIES = ("ghost", "dynamic", "adami", "lj", "lj+ghost", "lj+dynamic")
 WALL_LATTICES = ("sides", "fine")
-LAYOUTS = ("rings", "fcc")
+LAYOUTS = ("cored", "rings", "fcc")
+OUTER_RINGS = 3  # the "cored" layout's rings: deeper than the wall's kernel reaches (2.4 s)
 
 
 @dataclass(frozen=True)
@@ -90,7 +95,17 @@ class PipeShockTube:
         lattice continued outwards (the right's gaps let 40 of 4 956 particles of the left
         gas beyond r = R at scale 0.1).  With ``adami`` the ends are closed by plates of
         wall particles on the same lattice, instead of fixed fluid layers.
-    layout : ``"rings"`` (the default): each side on rings about the axis
+    layout : ``"cored"`` (the default): the ``"rings"`` layout's three outer rings
+        (``OUTER_RINGS``) with an FCC core inside them at the rings' number density and
+        a quarter cube off the diaphragm (rings throughout where the core would be under
+        two spacings across: both sides at scale 0.1, the right below the default
+        size).  Against ``"rings"`` at the default size with generalised walls, the
+        core's L1 against the 1D run's falls from 1.47, 0.98, 1.56, 0.81x (rho, v, p, e) to
+        1.09, 0.67, 1.22, 0.74x, and nothing crosses r = R with either; where the core's
+        cut edge meets the first ring the matched masses stand at 0.36-1.52 of the
+        lattice's, which costs time steps (729 against 598).  The end layers are rings
+        throughout.  ``"rings"``: each side on
+        rings about the axis
         (``common.ring_lattice``: R a whole number of radial spacings, the wall surface
         r = R between the last fluid ring and the first wall ring, each particle's mass its
         point's volume times rho); the left's rings R / k_L apart with planes as far apart,
@@ -131,7 +146,7 @@ class PipeShockTube:
     search: str = "grid"  # 2D/3D neighbour search: "grid" (jsph's) or "jax-md"
     backstop: bool | None = None
     wall_lattice: str = "fine"
-    layout: str = "rings"
+    layout: str = "cored"
 
     def reference(self) -> st.ShockTube:
         """The 1D Riemann problem of this tube, on the same window (for exact profiles)."""
@@ -291,10 +306,39 @@ def build(cfg: PipeShockTube):
     else:
         (ra_l, rz_l), (ra_r, rz_r) = cfg.ring_spacings()
 
-        def rings(a, az):
-            return lambda z0, z1, d: ring_lattice(z0, z1, a, R, d, s_z=az, spread_axis=True)
+        cored = cfg.layout == "cored"
 
-        sides = {"l": (s_l, rings(ra_l, rz_l)), "r": (s_r, rings(ra_r, rz_r))}
+        def rings(a, az, side):
+            def lay(z0, z1, d):
+                fluid, wall, vf, vw = ring_lattice(z0, z1, a, R, d, s_z=az, spread_axis=True)
+                k_c = round(R / a) - OUTER_RINGS  # the core's radius, in ring spacings
+                if not cored or k_c < 2 or z0 < -L or z1 > L:
+                    # (a core under two spacings across is not a lattice; the end layers stay
+                    # rings: an FCC core continued beyond the end leaves hollows by its cut
+                    # edge at the end plane that gas at rest settles into, 2-10 particles
+                    # beyond it by t = 0.2 in the default pipe at rest)
+                    return fluid, wall, vf, vw
+                r_c = k_c * a
+                # inside the outer rings an FCC core of the rings' number density, its planes
+                # a quarter cube off the diaphragm and off the ends: stretched along z by f
+                # (within 0.2 % of 1 at the default size) so that L is a whole number of its
+                # planes' spacings.  The left's plane at -a_c / 4 is the one that follows the
+                # right's at +a_c / 4 in the lattice's ABAB stacking: of equal spacings the
+                # two sides are one lattice
+                keep = np.hypot(fluid[:, 0], fluid[:, 1]) > r_c
+                s_c = (a * a * az) ** (1 / 3)
+                a_c = s_c * 4 ** (1 / 3)
+                f = L / (max(round(2 * L / a_c), 1) * a_c / 2)
+                origin = a_c / 4 if side > 0 else -3 * a_c / 4
+                core = pipe_lattice(z0 / f, z1 / f, s_c, r_c, 0.0, origin)[0]
+                core[:, 2] *= f
+                fluid = np.concatenate([core, fluid[keep]])
+                vf = np.concatenate([np.full(len(core), f * s_c**3), vf[keep]])
+                return fluid, wall, vf, vw
+
+            return lay
+
+        sides = {"l": (s_l, rings(ra_l, rz_l, -1)), "r": (s_r, rings(ra_r, rz_r, 1))}
         # the end layers in whole planes (of the fine lattice's planes where that lays them)
         dz_r = rz_l if fine else rz_r
         spans = {"l": (-L - math.ceil(cap_l / rz_l) * rz_l, -L),
@@ -328,7 +372,7 @@ def build(cfg: PipeShockTube):
         return np.concatenate([np.broadcast_to(g[i], (len(g[0]),)) for g in groups])
 
     rho, e, h, mobile, kind, mass = per(1), per(2), per(3), per(4).astype(bool), per(5), per(6)
-    if cfg.layout == "rings":
+    if cfg.layout != "fcc":
         # the moving gas's masses such that its summation density at the start is
         # the prescribed one: the rings near the axis stand closer than a spacing.  Not
         # within a kernel's reach of the diaphragm (the jump the summation smooths is the
