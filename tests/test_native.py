@@ -230,7 +230,8 @@ def test_pipe_asked_for_compiled_sums_refuses_what_they_do_not_cover():
     name instead of running XLA's sums; auto (None) takes XLA's sums for it."""
     from jsph.scenes import pipe_shock_tube as pst
 
-    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), kernel="gaussian")
+    cfg = pst.PipeShockTube(n_fluid=3000, length=0.15, window=(-0.1, 0.1), kernel="gaussian",
+                            layout="rings")  # (the layout is not what this is about)  # fmt: skip
     with pytest.raises(ValueError, match="native=True does not cover kernel 'gaussian'"):
         pst.build(cfg.replace(native=True))
     assert not pst.build(cfg)[0].native
