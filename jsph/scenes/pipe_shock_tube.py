@@ -96,19 +96,18 @@ class PipeShockTube:
         gas beyond r = R at scale 0.1).  With ``adami`` the ends are closed by plates of
         wall particles on the same lattice, instead of fixed fluid layers.
     layout : ``"cored"`` (the default): the ``"rings"`` layout's three outer rings
-        (``OUTER_RINGS``) with an FCC core inside them at the rings' number density and
-        a quarter cube off the diaphragm (rings throughout where the core would be under
-        two spacings across: both sides at scale 0.1, the right below the default
-        size).  Against ``"rings"`` at the default size with generalised walls, the
-        core's L1 against the 1D run's falls from 1.47, 0.98, 1.56, 0.81x (rho, v, p, e) to
-        1.09, 0.67, 1.22, 0.74x, and nothing crosses r = R with either; where the core's
-        cut edge meets the first ring the matched masses stand at 0.36-1.52 of the
-        lattice's, which costs time steps (729 against 598).  The end layers are rings
-        throughout.  ``"rings"``: each side on
-        rings about the axis
-        (``common.ring_lattice``: R a whole number of radial spacings, the wall surface
-        r = R between the last fluid ring and the first wall ring, each particle's mass its
-        point's volume times rho); the left's rings R / k_L apart with planes as far apart,
+        (``OUTER_RINGS``) with an FCC core inside them at the rings' number density, its
+        planes a quarter cube off the diaphragm and the ends (rings throughout where the
+        core would be under two spacings across: both sides at scale 0.1, the right below
+        the default size).  Against ``"rings"`` at the default size with generalised
+        walls, the core's L1 against the 1D run's falls from 1.47, 0.98, 1.56, 0.81x (rho,
+        v, p, e) to 1.09, 0.67, 1.22, 0.74x, and nothing crosses r = R with either; where
+        the core's cut edge meets the first ring the matched masses stand at 0.36-1.52 of
+        the lattice's, which costs time steps (729 against 598).  The end layers are rings
+        throughout.  ``"rings"``: each side on rings about the axis (``common.ring_lattice``:
+        R a whole number of radial spacings, the wall surface r = R between the last
+        fluid ring and the first wall ring, each particle's mass its point's volume times
+        rho); the left's rings R / k_L apart with planes as far apart,
         the right's R / k_R with k_R = k_L / 4^(1/3) rounded and planes spaced for the 4:1
         number-density ratio (``ring_spacings``).  ``"fcc"``: face-centred-cubic lattices
         cut at r = R, all particles of one mass (``common.pipe_lattice``); the cut leaves
