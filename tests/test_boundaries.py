@@ -290,8 +290,9 @@ def _still_pipe(boundary):
             0.15,
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="LJ walls alone (D=1) let the gas stream into the wall layer: 37 of "
-                "3000 particles cross r=R by t=0.05, max |v| 0.67",
+                reason="LJ walls alone (D=1) hold the gas (none across) but do not fill the "
+                "kernels of the gas beside them: its density falls short there and the gas "
+                "at rest streams outwards, max |v| 0.79 by t=0.05",
             ),
         ),
     ],
@@ -357,6 +358,33 @@ def test_generalised_pipe_walls_lie_on_the_finest_lattice_and_close_the_ends():
     np.testing.assert_allclose(np.asarray(sides.m)[r2], np.asarray(sides.m)[0])
     with pytest.raises(ValueError, match="wall_lattice must be one of"):
         pst.build(cfg.replace(wall_lattice="coarse"))
+
+
+@pytest.mark.slow
+def test_lj_pipe_walls_lie_on_the_finest_lattice_close_the_ends_and_hold_the_shock():
+    """LJ walls alone: their particles on the left's lattice along the whole pipe and plates
+    of them closing the ends, so that neither the left gas streaming past the diaphragm
+    nor the gas at the ends finds a gap.  On each side's own lattice, with fixed fluid at
+    the ends, 230 of 3 000 particles were beyond r = R by t = 0.012 (the right's gaps, by
+    the diaphragm) and the run stopped at t = 0.016; here none crosses."""
+    cfg = pst.PipeShockTube(boundary="lj", n_fluid=3000, length=0.15, window=(-0.1, 0.1),
+                            t_end=0.03, backstop=False)  # fmt: skip
+    scene, p, params, search = pst.build(cfg)
+    x, kind, mobile = np.asarray(p.x), np.asarray(p.kind), np.asarray(p.mobile)
+    wall = kind == bd.WALL
+    assert not np.any(~mobile & ~wall)  # no fixed fluid: the ends are wall plates
+    plates = wall & (np.abs(x[:, 2]) > cfg.length) & (np.hypot(x[:, 0], x[:, 1]) < cfg.radius)
+    assert np.any(x[plates, 2] > 0) and np.any(x[plates, 2] < 0)
+    # the right-hand wall's rings and planes are the left's
+    left = x[wall & (x[:, 2] < 0) & (x[:, 2] > -cfg.length)]
+    right = x[wall & (x[:, 2] > 0) & (x[:, 2] < cfg.length)]
+    r_of = np.unique(np.round(np.hypot(left[:, 0], left[:, 1]), 12))
+    r_right = np.unique(np.round(np.hypot(right[:, 0], right[:, 1]), 12))
+    np.testing.assert_allclose(r_right[: len(r_of)], r_of)  # (two spacings of its own: deeper)
+    dz = np.diff(np.unique(np.round(right[:, 2], 12)))
+    np.testing.assert_allclose(dz, cfg.ring_spacings()[0][1], rtol=1e-9)
+    res = integrate.run(scene, p, params, t_end=cfg.t_end, search=search, keep_frames=False)
+    assert res.crossed == 0 and res.leaked == 0
 
 
 def test_ring_layout_fits_the_pipe_and_starts_at_the_prescribed_density():

@@ -16,14 +16,17 @@ Layout (z is the pipe axis, the diaphragm at z = 0, the pipe z in [-0.6, 0.6]):
   ``layout="fcc"`` lays face-centred-cubic lattices cut at r = R, all of one mass: in each
   plane the points nearest the axis are fluid, as many as fill the disc pi R^2 at one per
   s^3, so the fluid's volume ends at r = R and its mean density is the given one;
-* beyond each end, a layer of fixed fluid particles in the initial state (as the 1D
-  ``ends="fixed"``), as deep as the kernel support, so the ends neither expand nor leak;
+* beyond each end, as deep as the kernel support, a layer of fixed fluid particles in the
+  initial state (as the 1D ``ends="fixed"``), or with ``adami`` and ``lj`` alone a plate of
+  the wall's own particles;
 * wall particles (for ``lj``, ``dynamic`` and ``adami``, the generalised wall of Adami et
   al. 2012, ``Walls.extrapolate``): the next lattice points (rings) outwards, as thick as the
-  kernel support for ``dynamic`` and ``adami`` and two spacings for ``lj`` alone; ``ghost``
-  mirrors the fluid across r = R and needs no wall particles (and reflects particles that
-  cross r = R, counting them).  With every treatment the end planes z = +-L reflect
-  particles back into the pipe (the fixed end layers alone let them through at the wall).
+  kernel support for ``dynamic`` and ``adami`` and two spacings for ``lj`` alone; with
+  ``adami`` and any ``lj`` on the left's (finer) lattice along the whole pipe
+  (``wall_lattice``); ``ghost`` mirrors the fluid across r = R and needs no wall particles
+  (and reflects particles that cross r = R, counting them).  With the backstop on, the end
+  planes z = +-L reflect particles back into the pipe (fixed end layers alone let them
+  through).
 
 ``run`` integrates to t = 0.2 and measures L1 errors against the exact 1D solution on
 |z| <= 0.4, for all fluid particles and for the core r < R / 2, and the velocity plateau
@@ -88,13 +91,16 @@ class PipeShockTube:
         counts the particles that went beyond a wall surface before any backstop acted: a
         wall model holds with ``crossed`` 0.
     skin : neighbour-list skin in units of the largest h.
-    wall_lattice : where the generalised wall's (``adami``) particles sit: ``"fine"``
-        (the default), the left's (finer) lattice along the whole pipe, each wall particle
-        of its side's density (mass rho s_L^3), so that the left gas streaming past the
-        diaphragm meets no gaps wider than its own spacing; ``"sides"``, each side's own
-        lattice continued outwards (the right's gaps let 40 of 4 956 particles of the left
-        gas beyond r = R at scale 0.1).  With ``adami`` the ends are closed by plates of
-        wall particles on the same lattice, instead of fixed fluid layers.
+    wall_lattice : where the particles of the generalised (``adami``) and LJ walls sit:
+        ``"fine"`` (the default), the left's (finer) lattice along the whole pipe, each
+        wall particle of its side's density (mass rho s_L^3), so that the left gas
+        streaming past the diaphragm meets no gaps wider than its own spacing; ``"sides"``,
+        each side's own lattice continued outwards (the right's gaps let 40 of 4 956
+        particles of the left gas beyond r = R at scale 0.1 with ``adami``; with ``lj``,
+        230 by t = 0.012, and the run stopped).  With ``adami`` and ``lj`` alone the ends
+        are closed by plates of wall particles on the same lattice, instead of fixed fluid
+        layers (through which LJ-walled gas at rest streamed with the backstop off: 27 of
+        3 000 particles by t = 0.1).
     layout : ``"cored"`` (the default): the ``"rings"`` layout's three outer rings
         (``OUTER_RINGS``) with an FCC core inside them at the rings' number density, its
         planes a quarter cube off the diaphragm and the ends (rings throughout where the
@@ -286,8 +292,8 @@ def build(cfg: PipeShockTube):
     groups = []  # (points, rho, e, h, mobile, kind, mass): scalars or one per point
     # the generalised wall: on the finest fluid lattice (the left's) along the whole pipe,
     # and closing the ends too (else fixed fluid); the other walls continue each side's
-    fine = "adami" in tr and cfg.wall_lattice == "fine"
-    ends = "adami" in tr
+    fine = bool(tr & {"adami", "lj"}) and cfg.wall_lattice == "fine"
+    ends = "adami" in tr or tr == {"lj"}
     cap_l, cap_r = kern.support * h_l * 1.1, kern.support * h_r * 1.1
     if cfg.layout == "fcc":
         a_l, a_r = s_l * 4 ** (1 / 3), s_r * 4 ** (1 / 3)
