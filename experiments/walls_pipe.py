@@ -14,6 +14,7 @@ the same axial resolution (core L1 / 1D L1).
     python experiments/walls_pipe.py --out experiments/results   # the tracked results
     python experiments/walls_pipe.py --out experiments/results --scale 1 --shock-only \
         --with-1d --name walls_pipe_default --walls ghost dynamic adami lj+dynamic lj lj@2.02
+    python experiments/walls_pipe.py ... --update --walls lj     # rerun one row, keep the rest
 """
 
 from __future__ import annotations
@@ -169,6 +170,8 @@ def main() -> None:
     ap.add_argument("--with-1d", action="store_true", help="and its 1D reference run")
     ap.add_argument("--name", default="walls_pipe", help="stem of the files written")
     ap.add_argument("--tables", action="store_true", help="only remake the tables from the JSON")
+    ap.add_argument("--update", action="store_true",
+                    help="rerun the walls given and keep the other rows of the JSON")  # fmt: skip
     ap.add_argument("--layout", choices=pst.LAYOUTS, default="cored",
                     help="the pipe's particle layout (cored)")  # fmt: skip
     args = ap.parse_args()
@@ -183,6 +186,11 @@ def main() -> None:
         rows = json.loads(stem.with_suffix(".json").read_text())
     else:
         rows = {"pipe": {}, "water": {}, "scale": args.scale, "layout": args.layout}
+        if args.update:  # the other rows as they were (same scale and layout)
+            old = json.loads(stem.with_suffix(".json").read_text())
+            if (old["scale"], old.get("layout", "fcc")) != (args.scale, args.layout):
+                ap.error(f"--update: {stem}.json is of another scale or layout")
+            rows = {**old, "pipe": dict(old["pipe"])}
         for b in args.walls:
             rows["pipe"][b] = {"shock": pipe_shock(b, args.scale, args.with_1d, args.layout)}
             if not args.shock_only:
@@ -191,7 +199,7 @@ def main() -> None:
         for b in () if args.shock_only else WATER_WALLS:
             rows["water"][b] = water(b)
             print(b, rows["water"][b], flush=True)
-        rows["total_s"] = time.perf_counter() - t0
+        rows["total_s"] = time.perf_counter() - t0 + (rows.get("total_s", 0) if args.update else 0)
         stem.with_suffix(".json").write_text(json.dumps(rows, indent=1))
     with open(stem.with_suffix(".csv"), "w", newline="") as fh:
         flat = [

@@ -42,6 +42,10 @@ __all__ = [
     "prepare_walls",
     "wall_grad_check",
     "fit_wall_strength",
+    "PipeRollout",
+    "prepare_pipe",
+    "pipe_wall_problem",
+    "calibrate_pipe_wall",
 ]
 
 FIELDS = st.FIELDS
@@ -109,7 +113,7 @@ class Rollout:
         ``schedule``: the time step rule's value fed to each step (an array of ``n_steps``,
         as ``time_steps`` records it) in place of the CFL rule's; None: the scene's rule."""
         scene, search = self.scene, self.search
-        step = integrate.make_step(scene, search)
+        step = self.guarded(integrate.make_step(scene, search))
         if self.dt_grad == "frozen":  # the steps are constants to the derivative
             step = _frozen_dt(step)
         if self.remat == "step":
@@ -139,6 +143,12 @@ class Rollout:
         if rest:
             carry = steps(carry, None if fed is None else fed[split:], rest)
         return carry
+
+    def guarded(self, step):
+        """The step with what the host driver checks between chunks, that a scan cannot
+        stop for, folded into ``Carry.overflow`` (so the loss is NaN): nothing here (the 1D
+        sorted search has no cut-off)."""
+        return step
 
     def time_steps(self, params: Params) -> jax.Array:
         """The time-step rule's value each of the ``n_steps`` steps was given (the CFL
@@ -202,11 +212,19 @@ class Rollout:
         # non-finite or the scan ran out of steps before t_end
         return jnp.where(self.valid(c), self._loss_of(p), jnp.nan), c
 
+    def axial(self, p) -> jax.Array:
+        """The coordinate along which the exact solution runs (x)."""
+        return p.x[:, 0]
+
+    def selected(self, p) -> jax.Array:
+        """The particles measured (the mobile ones), as a weight in [0, 1] for the loss."""
+        return p.mobile.astype(p.x.dtype)
+
     def _loss_of(self, p) -> jax.Array:
-        x = p.x[:, 0]
+        x = self.axial(p)
         a, b = self.cfg.window
         d = self.smooth_width
-        w = jnp.where(p.mobile, jax.nn.sigmoid((x - a) / d) * jax.nn.sigmoid((b - x) / d), 0.0)
+        w = self.selected(p) * jax.nn.sigmoid((x - a) / d) * jax.nn.sigmoid((b - x) / d)
         got, ref = self.fields(p), self.exact_at(x)
         total = 0.0
         for k in FIELDS:
@@ -224,7 +242,8 @@ class Rollout:
         return {k: jnp.where(self.valid(c), v, jnp.nan) for k, v in self._l1_of(p).items()}
 
     def _l1_of(self, p) -> dict[str, jax.Array]:
-        return st.window_l1(self.cfg, p.x[:, 0], p.mobile, self.fields(p), self.cfg.t_end)
+        sel = self.selected(p) > 0.5
+        return st.window_l1(self.cfg, self.axial(p), sel, self.fields(p), self.cfg.t_end)
 
 
 def prepare(
@@ -310,6 +329,7 @@ def check(rollout: Rollout, carry: integrate.Carry) -> None:
 # ---- parametrisation: every fitted parameter >= 0 through a softplus -------------------
 
 NAMES = ("alpha", "beta")
+OPTIMIZERS = ("lbfgs", "lbfgs-backtracking", "adam")
 FITTABLE = ("alpha", "beta", "alpha_min", "alpha_u", "wall_d", "wall_r0")
 
 
@@ -353,11 +373,14 @@ def fit(
     ``start``: the fitted parameters and their starting values, e.g. ``{"wall_d": 1.0}``
     (names from ``FITTABLE``; default ``{"alpha": alpha, "beta": beta}``); the others stay
     at ``rollout.base``.  ``optimizer="lbfgs"``: optax L-BFGS with its zoom line search
-    (few iterations, each may evaluate the loss several times); ``"adam"``: Adam at
-    ``learning_rate``.  ``tol`` > 0 stops early once an iteration lowers the loss by less
-    than ``tol`` times the loss.  Returns ``params`` (the final values), ``loss``,
-    ``history`` (loss and parameters per iteration), ``grad_norm`` (|d loss / d theta| at
-    the end), ``grad_start`` (d loss / d parameter at the start, in the order of ``start``;
+    (few iterations, each may evaluate the loss and its gradient several times);
+    ``"lbfgs-backtracking"``: L-BFGS with a backtracking (Armijo) line search, whose trial
+    points take the loss alone (one gradient an iteration: for rollouts whose gradient
+    costs many forward runs); ``"adam"``: Adam at ``learning_rate``.  ``tol`` > 0 stops
+    early once an iteration lowers the loss by less than ``tol`` times the loss.  Returns
+    ``params`` (the final values), ``loss``, ``history`` (loss and parameters per
+    iteration), ``grad_norm`` (|d loss / d theta| at the end), ``grad_start`` (d loss / d
+    parameter at the start, in the order of ``start``;
     None without iterations) and ``iterations`` (those taken).
     """
     start = dict(start) if start is not None else {"alpha": alpha, "beta": beta}
@@ -366,8 +389,8 @@ def fit(
             raise ValueError(f"cannot fit {name!r}: choose from {', '.join(FITTABLE)}")
         if not val > 0:
             raise ValueError(f"the fit starts from {name} > 0, got {name}={val}")
-    if optimizer not in ("lbfgs", "adam"):
-        raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
+    if optimizer not in OPTIMIZERS:
+        raise ValueError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
     base, names, scale = rollout.base, tuple(start), rollout.scale()
     opt, step = _stepper(rollout, names, optimizer, learning_rate)
 
@@ -439,6 +462,17 @@ def _stepper(rollout: Rollout, names: tuple, optimizer: str, learning_rate: floa
         @jax.jit
         def step(th, state):
             v, g = value_and_grad(th, state=state)
+            upd, state = opt.update(g, state, th, value=v, grad=g, value_fn=f)
+            return optax.apply_updates(th, upd), state, v, g
+    elif optimizer == "lbfgs-backtracking":
+        opt = optax.lbfgs(
+            linesearch=optax.scale_by_backtracking_linesearch(max_backtracking_steps=15)
+        )
+        vg = jax.value_and_grad(f)
+
+        @jax.jit
+        def step(th, state):
+            v, g = vg(th)
             upd, state = opt.update(g, state, th, value=v, grad=g, value_fn=f)
             return optax.apply_updates(th, upd), state, v, g
     else:
@@ -742,6 +776,99 @@ WALL_STARTS = (0.5, 12.0)  # D: either side of the measured minimum (about 3.5 a
 WALL_PROBLEM = st.problem("wall", n_left=134)
 
 
+def _fit_from_starts(
+    rollout: Rollout,
+    starts: tuple[float, ...],
+    first: dict,
+    names: tuple,
+    measure,
+    *,
+    iterations: int,
+    optimizer: str,
+    learning_rate: float,
+    tol: float,
+    eps: float,
+    check: bool,
+    agree: float,
+    scan: int,
+    progress=None,
+) -> dict:
+    """Fit ``names`` of ``rollout`` from each start D (the others from ``first``): the body
+    of a wall calibration's summary.
+
+    Per start ``params_initial``, ``params_final``, ``loss_initial``, ``loss_final``,
+    ``l1_initial`` and ``l1_final`` (``measure(params)``: the L1 against the exact
+    solution), the first start's at the top level; ``same_minimum`` (the final D within
+    ``agree`` of each other, relative) with their ``d_spread``; ``scan`` > 0: the loss at
+    that many D, log-spaced from half the smallest start to 1.5 times the largest (one
+    batched call, the other parameters at their starts), and ``scan_minima``, its interior
+    local minima; ``check``: ``grad_check`` at every start.  ``_rows``: the full rows, each
+    fit's history with them.
+    """
+    rows = []
+    for d0 in starts:
+        start = {n: {**first, "wall_d": d0}[n] for n in names}
+        res = fit(
+            rollout,
+            start=start,
+            iterations=iterations,
+            optimizer=optimizer,
+            learning_rate=learning_rate,
+            tol=tol,
+            progress=progress,
+        )
+        l1_before = measure(start)
+        l1_after = measure(res["params"])
+        rows.append(
+            {
+                "params_initial": start,
+                "params_final": res["params"],
+                "loss_initial": res["history"][0]["loss"],
+                "loss_final": res["loss"],
+                "l1_initial": l1_before,
+                "l1_final": l1_after,
+                "grad_norm_final": res["grad_norm"],
+                "iterations": res["iterations"],
+                "history": res["history"],
+                "grad_start": res["grad_start"],
+            }
+        )
+    ds = [r["params_final"]["wall_d"] for r in rows]
+    spread = (max(ds) - min(ds)) / (sum(ds) / len(ds))
+    summary = {
+        "fitted": list(names),
+        **{k: rows[0][k] for k in rows[0] if k not in ("history", "grad_start")},
+        "starts": [
+            {k: v for k, v in r.items() if k not in ("history", "grad_start")} for r in rows
+        ],
+        "same_minimum": bool(spread <= agree),
+        "d_spread": spread,
+        "max_iterations": iterations,
+        "optimizer": optimizer,
+    }
+    if scan:
+        ds = np.geomspace(min(starts) / 2, max(starts) * 1.5, scan)
+        others = {n: v for n, v in rows[0]["params_initial"].items() if n != "wall_d"}
+        along = jax.jit(jax.vmap(lambda d: rollout.loss(rollout.base._replace(**others, wall_d=d))))
+        losses = np.asarray(along(jnp.asarray(ds, rollout.dtype)))
+        inner = [
+            float(ds[k])
+            for k in range(1, scan - 1)
+            if losses[k] < losses[k - 1] and losses[k] < losses[k + 1]
+        ]
+        summary["scan"] = {"wall_d": ds.tolist(), "loss": losses.tolist()}
+        summary["scan_minima"] = inner
+    if check:
+        # AD: the gradient each fit took its first step with; FD: central differences
+        points = [tuple(r["params_initial"][n] for n in names) for r in rows]
+        grads = [r["grad_start"] for r in rows]
+        if any(g is None for g in grads):  # no iterations: take the gradient here
+            grads = None
+        summary["grad_check"] = grad_check(rollout, points, eps=eps, names=names, grads=grads)
+    summary["_rows"] = rows
+    return summary
+
+
 def calibrate_wall(
     cfg: st.ShockTube | None = None,
     *,
@@ -796,38 +923,14 @@ def calibrate_wall(
         cfg = cfg.replace(dt=cfg.t_end / n)
     rollout = prepare(cfg.replace(wall_d=max(starts)))
     names = ("wall_d",) + (("wall_r0",) if fit_r0 else ()) + (("alpha", "beta") if fit_ab else ())
-    rows, finals = [], []
-    for d0 in starts:
-        start = {"wall_d": d0, "wall_r0": r0, "alpha": cfg.alpha, "beta": cfg.beta}
-        start = {n: start[n] for n in names}
-        res = fit(
-            rollout,
-            start=start,
-            iterations=iterations,
-            optimizer=optimizer,
-            learning_rate=learning_rate,
-            tol=tol,
-            progress=progress,
-        )
-        before = st.run(cfg.replace(**start))
-        after = st.run(cfg.replace(**res["params"]))
-        finals.append(after["final"])
-        rows.append(
-            {
-                "params_initial": start,
-                "params_final": res["params"],
-                "loss_initial": res["history"][0]["loss"],
-                "loss_final": res["loss"],
-                "l1_initial": before["l1"],
-                "l1_final": after["l1"],
-                "grad_norm_final": res["grad_norm"],
-                "iterations": res["iterations"],
-                "history": res["history"],
-                "grad_start": res["grad_start"],
-            }
-        )
-    ds = [r["params_final"]["wall_d"] for r in rows]
-    spread = (max(ds) - min(ds)) / (sum(ds) / len(ds))
+    first = {"wall_r0": r0, "alpha": cfg.alpha, "beta": cfg.beta}
+    finals = []
+
+    def measure(params: dict) -> dict:  # a forward run of the problem (the CFL step)
+        res = st.run(cfg.replace(**params))
+        finals.append(res["final"])
+        return res["l1"]
+
     summary = {
         "problem": {
             "left": cfg.left,
@@ -839,35 +942,14 @@ def calibrate_wall(
             "dt": cfg.dt,
             "scan_steps": rollout.n_steps,
         },
-        "fitted": list(names),
-        **{k: rows[0][k] for k in rows[0] if k not in ("history", "grad_start")},
-        "starts": [
-            {k: v for k, v in r.items() if k not in ("history", "grad_start")} for r in rows
-        ],
-        "same_minimum": bool(spread <= agree),
-        "d_spread": spread,
-        "max_iterations": iterations,
-        "optimizer": optimizer,
-    }
-    if scan:
-        ds = np.geomspace(min(starts) / 2, max(starts) * 1.5, scan)
-        others = {n: v for n, v in rows[0]["params_initial"].items() if n != "wall_d"}
-        along = jax.jit(jax.vmap(lambda d: rollout.loss(rollout.base._replace(**others, wall_d=d))))
-        losses = np.asarray(along(jnp.asarray(ds, rollout.particles.x.dtype)))
-        inner = [
-            float(ds[k])
-            for k in range(1, scan - 1)
-            if losses[k] < losses[k - 1] and losses[k] < losses[k + 1]
-        ]
-        summary["scan"] = {"wall_d": ds.tolist(), "loss": losses.tolist()}
-        summary["scan_minima"] = inner
-    if check:
-        # AD: the gradient each fit took its first step with; FD: central differences
-        points = [tuple(r["params_initial"][n] for n in names) for r in rows]
-        grads = [r["grad_start"] for r in rows]
-        if any(g is None for g in grads):  # no iterations: take the gradient here
-            grads = None
-        summary["grad_check"] = grad_check(rollout, points, eps=eps, names=names, grads=grads)
+        **_fit_from_starts(
+            rollout, starts, first, names, measure,
+            iterations=iterations, optimizer=optimizer, learning_rate=learning_rate, tol=tol,
+            eps=eps, check=check, agree=agree, scan=scan, progress=progress,
+        ),
+    }  # fmt: skip
+    finals = finals[1::2]  # each start's run after its fit
+    rows = summary.pop("_rows")
     summary["wall_s"] = time.perf_counter() - t0
     if out is not None:
         import json
@@ -1004,3 +1086,243 @@ def fit_wall_strength(
         theta = optax.apply_updates(theta, upd)
     best = min((h for h in hist if np.isfinite(h["loss"])), key=lambda h: h["loss"])
     return {"history": hist, "before": hist[0], "best": best}
+
+
+# --- D of eq. (12) in the pipe: the core against the exact 1D solution ---------------------
+
+
+@dataclass(frozen=True, eq=False)
+class PipeRollout(Rollout):
+    """The pipe shock tube (``scenes.pipe_shock_tube``) as a ``Rollout``: measured on its
+    core (r < R / 2) along the axis z, against the exact 1D solution of its Riemann problem.
+
+    ``pipe`` is the ``PipeShockTube``; ``cfg`` its 1D problem (``PipeShockTube.reference``
+    with its t_end and the rollout's fixed dt).  In the loss each fluid particle weighs
+    sigmoid((R/2 - r)/(``core_width`` s_L)) besides the window's weight, so that one
+    crossing the core's edge changes the loss smoothly; the L1 takes the core as
+    ``PipeShockTube.core_mask`` does.
+    """
+
+    pipe: Any = None
+    core_width: float = 0.25
+
+    def guarded(self, step):
+        """The step, its ``overflow`` also set once a particle's kernel support outgrows
+        the search's cut-off (its sums would miss pairs; ``integrate.run`` stops there)."""
+        scene, limit = self.scene, self.search.r_cutoff
+
+        def checked(c: integrate.Carry, params: Params) -> integrate.Carry:
+            c = step(c, params)
+            h = integrate.smoothing_length(scene, c.particles)
+            reach = jnp.max(integrate.interaction_radius(scene, h))
+            return c._replace(overflow=c.overflow | (reach > limit))
+
+        return checked
+
+    def axial(self, p) -> jax.Array:
+        return p.x[:, 2]
+
+    def selected(self, p) -> jax.Array:
+        r = jnp.hypot(p.x[:, 0], p.x[:, 1])
+        edge = self.pipe.radius / 2
+        w = jax.nn.sigmoid((edge - r) / (self.core_width * self.pipe.spacings()[0]))
+        return jnp.where(p.mobile, w, 0.0)
+
+    def _l1_of(self, p) -> dict[str, jax.Array]:
+        core = p.mobile & (jnp.hypot(p.x[:, 0], p.x[:, 1]) < self.pipe.radius / 2)
+        return st.window_l1(self.cfg, self.axial(p), core, self.fields(p), self.cfg.t_end)
+
+    def fields(self, p) -> dict:
+        pres = self.scene.eos.pressure(p.rho, p.e)
+        return {"rho": p.rho, "v": p.v[:, 2], "p": pres, "e": p.e}
+
+    def scale(self) -> dict:
+        return {"wall_r0": self.pipe.spacings()[0]}
+
+
+def prepare_pipe(
+    pipe,
+    *,
+    dt: float | None = None,
+    headroom: float = 1.5,
+    chunk: int | None = None,
+    wall_ds: tuple[float, ...] = (),
+    dt_grad: str = "through",
+) -> PipeRollout:
+    """A ``PipeRollout`` of ``pipe`` (a ``PipeShockTube``).
+
+    ``dt``: a fixed step (rounded down so that whole steps reach t_end); None: the CFL
+    rule, the scan ``headroom`` times as long as a forward run at ``pipe``'s parameters
+    takes (the steps past t_end are no-ops), differentiated as ``dt_grad`` says
+    (``Rollout.dt_grad``; ``"through"``, the default: D sets the step through eq. (12)'s
+    rate, and with the steps held fixed the derivative missed that: at t = 0.01 in the
+    pipe of ``pipe_wall_problem(scale=0.04)`` it was 10-15 % off central differences of
+    the loss, where through the step it agreed to 1e-8).  ``wall_ds``: other D the
+    rollout must hold (the fits' starts): the scan as long as the longest of their runs
+    needs, and the neighbour list's rows grown until the rollout fits at each (one that
+    overflows at other parameters returns a NaN loss, never a wrong number).
+    """
+    from .scenes import pipe_shock_tube as pst
+
+    scene, particles, params, search = pst.build(pipe)
+    at = [params] + [params._replace(wall_d=jnp.asarray(d, params.wall_d.dtype)) for d in wall_ds]
+    if dt is None:
+        steps = [
+            integrate.run(scene, particles, q, t_end=pipe.t_end, search=search,
+                          keep_frames=False).steps
+            for q in at
+        ]  # fmt: skip
+        n_steps = math.ceil(headroom * max(steps))
+    else:
+        n = math.ceil(pipe.t_end / dt)
+        dt = pipe.t_end / n
+        scene = dataclasses.replace(scene, dt=dt)
+        n_steps = n + 1  # (a step past t_end is a no-op)
+    ref = pipe.reference().replace(t_end=pipe.t_end, dt=dt)
+    xs = np.linspace(*ref.window, 4001)
+    ex = st.exact_fields(ref, xs, ref.t_end)
+    scales = {k: float(np.ptp(np.asarray(ex[k]))) or 1.0 for k in FIELDS}
+    extra = 8
+    rollout = PipeRollout(
+        cfg=ref,
+        scene=scene,
+        search=search,
+        particles=particles,
+        nbrs=integrate.allocate(scene, search, particles, extra=extra),
+        base=params,
+        n_steps=n_steps,
+        chunk=chunk or max(1, round(math.sqrt(n_steps))),
+        scales=scales,
+        dt_grad=dt_grad,
+        pipe=pipe,
+    )
+    final = jax.jit(rollout.final_carry)
+    for q in at:
+        for _ in range(10):
+            carry = final(q)
+            if not bool(carry.overflow):
+                break
+            extra *= 2  # (a new list shape: final compiles again)
+            grown = integrate.allocate(scene, search, particles, extra=extra)
+            rollout = dataclasses.replace(rollout, nbrs=grown)
+            final = jax.jit(rollout.final_carry)
+        check(rollout, carry)
+    return rollout
+
+
+# the pipe at the spacing of a tenth of the default size, half as long (2 541 particles
+# aimed at, 1 566 on the rings), LJ walls alone, to t = 0.03: the shock has run 0.05 from
+# the diaphragm, the rarefaction's head 0.035, the window |z| <= 0.1.  Each loss is a
+# rollout of about 200 CFL steps, about 2.5 s here, its gradient about 50 s (the backward
+# pass is XLA's over every list slot: LJ walls alone need a search cut-off of twice the
+# kernel support, where h grows by the wall, about 730 slots a row)
+PIPE_WALL_STARTS = (0.5, 8.0)
+
+
+def pipe_wall_problem(**changes):
+    """The pipe of ``calibrate_pipe_wall`` (LJ walls alone, at the spacing of a tenth of
+    the default size over half its length, t = 0.03, backstop off), with ``changes``."""
+    from .scenes import pipe_shock_tube as pst
+
+    base = pst.PipeShockTube(boundary="lj", scale=0.05, length=0.3, t_end=0.03,
+                             window=(-0.1, 0.1), backstop=False)  # fmt: skip
+    return base.replace(**changes)
+
+
+def calibrate_pipe_wall(
+    pipe=None,
+    *,
+    starts: tuple[float, ...] = PIPE_WALL_STARTS,
+    fit_r0: bool = False,
+    fit_ab: bool = False,
+    iterations: int = 12,
+    optimizer: str = "lbfgs-backtracking",
+    learning_rate: float = 0.3,
+    tol: float = 1e-7,
+    eps: float = 1e-6,
+    check: bool = True,
+    agree: float = 0.05,
+    scan: int = 12,
+    out=None,
+    progress=None,
+) -> dict:
+    """Fit the LJ wall's D (eq. 12) in the pipe: the core's error against the exact 1D
+    solution, by autodiff through the whole 3D rollout, from several starts.
+
+    ``pipe``: a ``PipeShockTube`` with ``boundary="lj"`` (default: ``pipe_wall_problem()``).
+    The loss is ``Rollout.loss`` on the core r < R / 2 (``PipeRollout``) at the pipe's
+    t_end, with the CFL step, differentiated through the step (``prepare_pipe``) and
+    checked against central differences of the loss itself.
+    ``l1_initial``, ``l1_final``: the core's L1 at the start and the end of each fit, on
+    that rollout; ``l1_1d``: the 1D run at the same axial resolution.  The optimiser is
+    L-BFGS with a backtracking line search (``fit``): a gradient here costs about 20
+    forward runs.  ``out``: the fits' histories and a figure there.  The other keys as
+    ``calibrate_wall``'s.
+    """
+    from .scenes import pipe_shock_tube as pst
+
+    t0 = time.perf_counter()
+    pipe = pipe_wall_problem() if pipe is None else pipe
+    if pipe.boundary != "lj":
+        raise ValueError(
+            "the pipe's wall calibration fits eq. (12)'s D of LJ walls alone: it needs "
+            f"boundary='lj', got boundary={pipe.boundary!r}"
+        )
+    if len(starts) < 1 or not all(d > 0 for d in starts):
+        raise ValueError(f"starts must be one or more D > 0, got {starts}")
+    pipe = pipe.replace(backstop=False)
+    pipe.validate()
+    # the CFL step, differentiated through: a fixed step small enough for the stiffest
+    # start is about 5e-6 (eq. 12's rate at D = 15 at scale 0.1), 10 000 steps to t = 0.05
+    # where the CFL rule takes about 400
+    rollout = prepare_pipe(pipe.replace(wall_d=max(starts)), wall_ds=tuple(starts), headroom=1.2)
+    particles = rollout.particles
+    s_l = pipe.spacings()[0]
+    names = ("wall_d",) + (("wall_r0",) if fit_r0 else ()) + (("alpha", "beta") if fit_ab else ())
+    first = {"wall_r0": pipe.wall_r0 * s_l, "alpha": pipe.alpha, "beta": pipe.beta}
+    final = jax.jit(rollout.final)
+    finals = []
+
+    def measure(values: dict) -> dict:
+        p, c = final(rollout.base._replace(**values))
+        core = np.asarray(p.mobile) & (np.hypot(*np.asarray(p.x)[:, :2].T) < pipe.radius / 2)
+        finals.append({"x": np.asarray(p.x), "rho": np.asarray(p.rho), "mobile": core})
+        valid = bool(rollout.valid(c))
+        return {k: float(v) if valid else float("nan") for k, v in rollout._l1_of(p).items()}
+
+    ref = pst.reference_1d(pipe)
+    summary = {
+        "problem": {
+            "boundary": pipe.boundary,
+            "scale": pipe.scale,
+            "t_end": pipe.t_end,
+            "window": pipe.window,
+            "n_mobile": int(np.sum(np.asarray(particles.mobile))),
+            "n_wall": int(np.sum(~np.asarray(particles.mobile))),
+            "spacing": s_l,
+            "dt": rollout.cfg.dt,
+            "scan_steps": rollout.n_steps,
+            "l1_1d": ref["l1"],
+        },
+        **_fit_from_starts(
+            rollout, starts, first, names, measure,
+            iterations=iterations, optimizer=optimizer, learning_rate=learning_rate, tol=tol,
+            eps=eps, check=check, agree=agree, scan=scan, progress=progress,
+        ),
+    }  # fmt: skip
+    rows = summary.pop("_rows")
+    summary["wall_s"] = time.perf_counter() - t0
+    if out is not None:
+        import json
+        from pathlib import Path
+
+        from . import plot
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        hist = [r["history"] for r in rows]
+        (out / "pipe_wall_calibration_history.json").write_text(json.dumps(hist, indent=1))
+        fig = plot.wall_fit(out, rollout.cfg, hist, finals[1::2], summary.get("scan"),
+                            name="pipe_wall_calibration", axis=2)  # fmt: skip
+        summary["files"] = {"figure": str(fig)}
+    return summary

@@ -449,7 +449,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         res = cal.calibrate(
             cfg,
             iterations=args.iterations,
-            optimizer=args.optimizer,
+            optimizer=args.optimizer or "lbfgs",
             learning_rate=args.lr,
             heldout=not args.no_heldout,
             check_points=() if args.no_grad_check else ((1.0, 1.0), (0.6, 1.4), (0.8, 0.6)),
@@ -600,22 +600,20 @@ def _calibrate_family(args: argparse.Namespace) -> int:
     return 0
 
 
-def _calibrate_wall(args: argparse.Namespace, cal) -> int:
-    """``jsph calibrate --wall``: D of eq. (12) on the reflected shock, from two starts."""
-    cfg = shock_tube_config(args, base=None if args.problem else cal.WALL_PROBLEM)
-    if cfg.wall != "lj":
-        raise CliError(f"--wall calibrates the LJ wall's D: got --wall {cfg.wall}")
-    cfg.validate()
-    starts = tuple(args.starts) if args.starts else cal.WALL_STARTS
+def _fit_walls(args: argparse.Namespace, fit, problem, starts: tuple, optimizer: str) -> dict:
+    """Run a wall calibration (``calibrate.calibrate_wall`` or ``calibrate_pipe_wall``)
+    with the command's options, its progress on stderr."""
+    if not all(d > 0 for d in starts):
+        raise CliError(f"--starts: each D must be > 0, got {starts}")
     bar = _calibration_progress(not args.quiet)
     try:
-        res = cal.calibrate_wall(
-            cfg,
+        return fit(
+            problem,
             starts=starts,
             fit_r0=args.fit_r0,
             fit_ab=args.fit_ab,
             iterations=args.iterations,
-            optimizer=args.optimizer,
+            optimizer=args.optimizer or optimizer,
             learning_rate=args.lr,
             eps=args.eps,
             check=not args.no_grad_check,
@@ -625,21 +623,10 @@ def _calibrate_wall(args: argparse.Namespace, cal) -> int:
         )
     finally:
         bar.close()
-    pr = res["problem"]
-    print(
-        f"reflected shock: {pr['left']} onto an LJ wall at x = 0, {pr['n_particles']} particles, "
-        f"t = {pr['t_end']:g}, window {tuple(pr['window'])}; fitting {', '.join(res['fitted'])}"
-    )
-    print("| start D | final D | final r0 | loss before | loss after | L1 rho before | after |")
-    print("|---|---|---|---|---|---|---|")
-    for row in res["starts"]:
-        a, b = row["params_initial"], row["params_final"]
-        r0 = b.get("wall_r0", a.get("wall_r0", cfg.wall_r0))
-        print(
-            f"| {a['wall_d']:.4g} | {b['wall_d']:.4g} | {r0 if r0 is None else f'{r0:.4g}'} | "
-            f"{row['loss_initial']:.4g} | {row['loss_final']:.4g} | "
-            f"{row['l1_initial']['rho']:.5f} | {row['l1_final']['rho']:.5f} |"
-        )
+
+
+def _print_wall_fit_end(args: argparse.Namespace, res: dict) -> int:
+    """Whether the starts met, the loss's local minima, the gradient check; files, JSON."""
     print(
         f"the starts end {'at the same D' if res['same_minimum'] else 'at different D'} "
         f"(spread {100 * res['d_spread']:.1f} % of their mean)"
@@ -658,6 +645,68 @@ def _calibrate_wall(args: argparse.Namespace, cal) -> int:
         )
     _print_files_and_json(args, res)
     return 0
+
+
+def _calibrate_pipe_wall(args: argparse.Namespace, cal) -> int:
+    """``jsph calibrate --wall --pipe``: D of eq. (12) in the pipe, against the exact core."""
+    if args.wall != "lj":
+        raise CliError(f"--wall --pipe calibrates the LJ wall's D: got --wall {args.wall}")
+    changes = {k: getattr(args, k) for k in ("t_end", "alpha", "beta")}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    if args.pipe_scale is not None:
+        changes["scale"] = args.pipe_scale
+    pipe = cal.pipe_wall_problem(**changes)
+    pipe.validate()
+    starts = tuple(args.starts) if args.starts else cal.PIPE_WALL_STARTS
+    res = _fit_walls(args, cal.calibrate_pipe_wall, pipe, starts, "lbfgs-backtracking")
+    pr = res["problem"]
+    print(
+        f"pipe shock tube with LJ walls: scale {pr['scale']:g}, {pr['n_mobile']} moving and "
+        f"{pr['n_wall']} wall particles, t = {pr['t_end']:g} ({pr['scan_steps']} CFL steps "
+        f"at most); the core r < R/2 on {tuple(pr['window'])} against the "
+        f"exact 1D solution; fitting {', '.join(res['fitted'])}"
+    )
+    print("| start D | final D | loss before | loss after | core L1 ρ, v, p, e before | after |")
+    print("|---|---|---|---|---|---|")
+    for row in res["starts"]:
+        a, b = row["params_initial"], row["params_final"]
+        l1a = ", ".join(f"{row['l1_initial'][k]:.4f}" for k in ("rho", "v", "p", "e"))
+        l1b = ", ".join(f"{row['l1_final'][k]:.4f}" for k in ("rho", "v", "p", "e"))
+        print(
+            f"| {a['wall_d']:.4g} | {b['wall_d']:.4g} | {row['loss_initial']:.4g} | "
+            f"{row['loss_final']:.4g} | {l1a} | {l1b} |"
+        )
+    ref = ", ".join(f"{pr['l1_1d'][k]:.4f}" for k in ("rho", "v", "p", "e"))
+    print(f"the 1D run at the same axial resolution: L1 {ref}")
+    return _print_wall_fit_end(args, res)
+
+
+def _calibrate_wall(args: argparse.Namespace, cal) -> int:
+    """``jsph calibrate --wall``: D of eq. (12) on the reflected shock, from two starts."""
+    if args.pipe:
+        return _calibrate_pipe_wall(args, cal)
+    cfg = shock_tube_config(args, base=None if args.problem else cal.WALL_PROBLEM)
+    if cfg.wall != "lj":
+        raise CliError(f"--wall calibrates the LJ wall's D: got --wall {cfg.wall}")
+    cfg.validate()
+    starts = tuple(args.starts) if args.starts else cal.WALL_STARTS
+    res = _fit_walls(args, cal.calibrate_wall, cfg, starts, "lbfgs")
+    pr = res["problem"]
+    print(
+        f"reflected shock: {pr['left']} onto an LJ wall at x = 0, {pr['n_particles']} particles, "
+        f"t = {pr['t_end']:g}, window {tuple(pr['window'])}; fitting {', '.join(res['fitted'])}"
+    )
+    print("| start D | final D | final r0 | loss before | loss after | L1 rho before | after |")
+    print("|---|---|---|---|---|---|---|")
+    for row in res["starts"]:
+        a, b = row["params_initial"], row["params_final"]
+        r0 = b.get("wall_r0", a.get("wall_r0", cfg.wall_r0))
+        print(
+            f"| {a['wall_d']:.4g} | {b['wall_d']:.4g} | {r0 if r0 is None else f'{r0:.4g}'} | "
+            f"{row['loss_initial']:.4g} | {row['loss_final']:.4g} | "
+            f"{row['l1_initial']['rho']:.5f} | {row['l1_final']['rho']:.5f} |"
+        )
+    return _print_wall_fit_end(args, res)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -1393,7 +1442,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="fit alpha, beta by autodiff through the rollout")
     _add_shock_tube_options(p)
     p.add_argument("--iterations", type=int, help="optimiser iterations (20; with --family 12)")
-    p.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
+    p.add_argument("--optimizer", choices=("lbfgs", "lbfgs-backtracking", "adam"),
+                   help="lbfgs (its zoom line search; the default), lbfgs-backtracking (the "
+                   "default with --wall --pipe), adam")  # fmt: skip
     p.add_argument("--lr", type=float, default=0.08, help="Adam learning rate")
     p.add_argument("--eps", type=float, default=1e-6, help="FD step of the gradient check")
     p.add_argument("--no-heldout", action="store_true", help="skip the held-out problems")
@@ -1405,6 +1456,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scan", type=int, default=16, metavar="N",
                    help="with --wall: the loss at N values of D too (0: none)")  # fmt: skip
     p.add_argument("--fit-ab", action="store_true", help="with --wall: fit alpha, beta with D")
+    p.add_argument("--pipe", action="store_true",
+                   help="with --wall: fit D in the pipe shock tube with LJ walls (the spacing "
+                   "of scale 0.1 over half the length, t = 0.03; --t-end, --alpha, --beta "
+                   "change it), its core against the exact 1D solution")  # fmt: skip
+    p.add_argument(
+        "--pipe-scale",
+        type=float,
+        metavar="S",
+        help="with --wall --pipe: the pipe's particle-count multiplier (0.05, over half "
+        "the length)",
+    )
     p.add_argument(
         "--family",
         action="store_true",

@@ -118,11 +118,12 @@ def family_fit(out, summary: dict, name: str = "family_calibration") -> Path:
 
 def wall_fit(
     out, cfg, histories: list[list[dict]], finals: list[dict], scan: dict | None = None,
-    name: str = "wall_calibration",
+    name: str = "wall_calibration", axis: int = 0,
 ) -> Path:  # fmt: skip
     """The wall fits from each start: loss and D against iteration, the loss along D (with
-    ``scan``) with where each fit ended, and the density of the final runs near the wall
-    against the exact reflected state."""
+    ``scan``) with where each fit ended, and the density of the final runs against the
+    exact solution: near the wall (the reflected state) in 1D, along ``axis`` over the
+    window otherwise (the pipe's core)."""
     out = Path(out)
     fig, ax = plt.subplots(1, 4, figsize=(18, 3.8), constrained_layout=True)
     for hist, fin in zip(histories, finals, strict=True):
@@ -132,14 +133,16 @@ def wall_fit(
         ax[1].semilogy(it, [h["wall_d"] for h in hist], "o-", ms=3, label=label)
         ax[2].plot([h["wall_d"] for h in hist], [h["loss"] for h in hist], "o-", ms=3,
                    label=f"{label} to {hist[-1]['wall_d']:.3g}")  # fmt: skip
-        x, mob = fin["x"][:, 0], fin["mobile"]
+        x, mob = fin["x"][:, axis], fin["mobile"]
         ax[3].plot(x[mob], fin["rho"][mob], ".", ms=3, label=f"D={hist[-1]['wall_d']:.3g}")
     if scan is not None:
         ax[2].plot(scan["wall_d"], scan["loss"], "k.-", lw=0.8, ms=3, label="loss along D")
     ax[2].set(xscale="log", xlabel="D", ylabel="loss", title="loss along D, and the fits")
-    xs = np.linspace(cfg.window[0], 0.0, 400)
+    lim = (cfg.window[0], 0.0) if axis == 0 else cfg.window
+    xs = np.linspace(*lim, 400)
     ax[3].plot(xs, np.asarray(cfg.exact_fields(xs, cfg.t_end)["rho"]), "k-", lw=1, label="exact")
-    ax[3].set(xlim=(cfg.window[0], 0.0), xlabel="x", ylabel="ρ", title="density at the wall")
+    title = "density at the wall" if axis == 0 else "density in the core"
+    ax[3].set(xlim=lim, xlabel="xyz"[axis], ylabel="ρ", title=title)
     ax[0].set(xlabel="iteration", ylabel="loss", title="calibration loss")
     ax[1].set(xlabel="iteration", ylabel="D", title="wall strength D, eq. (12)")
     for a in ax:

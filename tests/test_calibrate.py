@@ -140,6 +140,19 @@ def test_cli_calibrate_json(tmp_path):
     assert (tmp_path / "calibration_profiles.png").exists()
 
 
+WALL_FIT_KEYS = ("params_initial", "params_final", "loss_initial", "loss_final", "l1_initial",
+                 "l1_final", "grad_check", "starts", "same_minimum", "d_spread")  # fmt: skip
+
+
+def _wall_fit_summary(r: subprocess.CompletedProcess) -> dict:
+    """The --json summary of a wall calibration that ran, with every key it must have."""
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in WALL_FIT_KEYS:
+        assert key in s, key
+    return s
+
+
 @pytest.mark.slow
 def test_cli_calibrate_wall_json(tmp_path):
     """D of the LJ wall fitted against the exact reflected shock, from two starts (a small
@@ -151,11 +164,7 @@ def test_cli_calibrate_wall_json(tmp_path):
          str(tmp_path)],
         capture_output=True, text=True, timeout=900,
     )  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    s = json.loads(r.stdout.strip().splitlines()[-1])
-    for key in ("params_initial", "params_final", "loss_initial", "loss_final", "l1_initial",
-                "l1_final", "grad_check", "starts", "same_minimum", "d_spread"):  # fmt: skip
-        assert key in s, key
+    s = _wall_fit_summary(r)
     assert [row["params_initial"]["wall_d"] for row in s["starts"]] == list(cal.WALL_STARTS)
     for row in s["starts"]:
         assert row["loss_final"] < row["loss_initial"]
@@ -170,6 +179,36 @@ def test_wall_calibration_refuses_a_wall_without_d():
         cal.calibrate_wall(st.problem("wall", wall="dynamic"))
     with pytest.raises(ValueError, match="D > 0"):
         cal.calibrate_wall(starts=(0.0, 1.0))
+
+
+@pytest.mark.slow
+def test_cli_calibrate_pipe_wall_json(tmp_path):
+    """D of the LJ wall fitted in the pipe, its core against the exact 1D solution (a small
+    pipe: 2 000 particles aimed at, to t = 0.003), from two starts, the gradient checked."""
+    r = subprocess.run(
+        [sys.executable, "-m", "jsph", "calibrate", "--wall", "--pipe", "--pipe-scale",
+         "0.04", "--t-end", "0.003", "--starts", "0.5,4", "--iterations", "2", "--scan",
+         "3", "--quiet", "--json", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    s = _wall_fit_summary(r)
+    assert s["problem"]["boundary"] == "lj" and s["problem"]["t_end"] == 0.003
+    assert [row["params_initial"]["wall_d"] for row in s["starts"]] == [0.5, 4.0]
+    assert any(row["loss_final"] < row["loss_initial"] for row in s["starts"])
+    for row in s["starts"]:
+        assert all(np.isfinite(v) for v in row["l1_final"].values())
+    g = s["grad_check"]
+    assert g["max_rel_err"] <= 1e-5 and len(g["points"]) == 2
+    assert g["dt_grad"] == "through the time step"
+    assert len(s["scan"]["loss"]) == 3 and all(np.isfinite(s["scan"]["loss"]))
+    assert (tmp_path / "pipe_wall_calibration.png").exists()
+
+
+def test_pipe_wall_calibration_refuses_a_wall_without_d():
+    with pytest.raises(ValueError, match="boundary='lj'"):
+        cal.calibrate_pipe_wall(cal.pipe_wall_problem(boundary="adami"))
+    with pytest.raises(ValueError, match="D > 0"):
+        cal.calibrate_pipe_wall(starts=(0.0, 1.0))
 
 
 @pytest.mark.slow
