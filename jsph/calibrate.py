@@ -1156,8 +1156,8 @@ def prepare_pipe(
     takes (the steps past t_end are no-ops), differentiated as ``dt_grad`` says
     (``Rollout.dt_grad``; ``"through"``, the default: D sets the step through eq. (12)'s
     rate, and with the steps held fixed the derivative missed that: at t = 0.01 in the
-    pipe of ``pipe_wall_problem(scale=0.04)`` it was 10-15 % off central differences of
-    the loss, where through the step it agreed to 1e-8).  ``wall_ds``: other D the
+    pipe of ``pipe_wall_problem(scale=0.04)`` it was up to 14 % off central differences
+    of the loss, where through the step it agreed to 1e-8).  ``wall_ds``: other D the
     rollout must hold (the fits' starts): the scan as long as the longest of their runs
     needs, and the neighbour list's rows grown until the rollout fits at each (one that
     overflows at other parameters returns a NaN loss, never a wrong number).
