@@ -270,14 +270,7 @@ def prepare(
     rc = np.asarray(integrate.cutoff_radius(scene, h0))
     nbrs = search.allocate(particles.x, rc)
     nbrs = search.with_capacity(particles.x, rc, math.ceil(capacity * nbrs.idx.shape[1]))
-    # scales: the range of each exact field over the window
-    xs = np.linspace(*cfg.window, 4001)
-    ex = st.exact_fields(cfg, xs, cfg.t_end)
-    scales = {}
-    for k in FIELDS:  # a uniform window (a state at rest behind a reflected shock): its size
-        rng = float(np.ptp(np.asarray(ex[k])))
-        size = float(np.max(np.abs(np.asarray(ex[k]))))
-        scales[k] = rng if rng > 0 else (size if size > 0 else 1.0)
+    scales = _exact_scales(cfg)
     if chunk is None:
         chunk = max(1, int(round(math.sqrt(n_steps))))
     rollout = Rollout(
@@ -300,6 +293,18 @@ def prepare(
         rollout = dataclasses.replace(rollout, nbrs=bigger)
     check(rollout, carry)
     return rollout
+
+
+def _exact_scales(cfg: st.ShockTube) -> dict:
+    """Each field's scale in the loss: the range of its exact values over the window."""
+    xs = np.linspace(*cfg.window, 4001)
+    ex = st.exact_fields(cfg, xs, cfg.t_end)
+    scales = {}
+    for k in FIELDS:  # a uniform window (a state at rest behind a reflected shock): its size
+        rng = float(np.ptp(np.asarray(ex[k])))
+        size = float(np.max(np.abs(np.asarray(ex[k]))))
+        scales[k] = rng if rng > 0 else (size if size > 0 else 1.0)
+    return scales
 
 
 def check(rollout: Rollout, carry: integrate.Carry) -> None:
@@ -1097,10 +1102,10 @@ class PipeRollout(Rollout):
     core (r < R / 2) along the axis z, against the exact 1D solution of its Riemann problem.
 
     ``pipe`` is the ``PipeShockTube``; ``cfg`` its 1D problem (``PipeShockTube.reference``
-    with its t_end and the rollout's fixed dt).  In the loss each fluid particle weighs
-    sigmoid((R/2 - r)/(``core_width`` s_L)) besides the window's weight, so that one
-    crossing the core's edge changes the loss smoothly; the L1 takes the core as
-    ``PipeShockTube.core_mask`` does.
+    with its t_end and the rollout's fixed dt, None with the CFL rule).  In the loss each
+    fluid particle weighs sigmoid((R/2 - r)/(``core_width`` s_L)) besides the window's
+    weight, so that one crossing the core's edge changes the loss smoothly; the L1 takes
+    the core as ``PipeShockTube.core_mask`` does (``core``).
     """
 
     pipe: Any = None
@@ -1128,9 +1133,12 @@ class PipeRollout(Rollout):
         w = jax.nn.sigmoid((edge - r) / (self.core_width * self.pipe.spacings()[0]))
         return jnp.where(p.mobile, w, 0.0)
 
+    def core(self, p) -> jax.Array:
+        """The moving particles inside r < R / 2 (``PipeShockTube.core_mask``)."""
+        return p.mobile & (jnp.hypot(p.x[:, 0], p.x[:, 1]) < self.pipe.radius / 2)
+
     def _l1_of(self, p) -> dict[str, jax.Array]:
-        core = p.mobile & (jnp.hypot(p.x[:, 0], p.x[:, 1]) < self.pipe.radius / 2)
-        return st.window_l1(self.cfg, self.axial(p), core, self.fields(p), self.cfg.t_end)
+        return st.window_l1(self.cfg, self.axial(p), self.core(p), self.fields(p), self.cfg.t_end)
 
     def fields(self, p) -> dict:
         pres = self.scene.eos.pressure(p.rho, p.e)
@@ -1179,9 +1187,6 @@ def prepare_pipe(
         scene = dataclasses.replace(scene, dt=dt)
         n_steps = n + 1  # (a step past t_end is a no-op)
     ref = pipe.reference().replace(t_end=pipe.t_end, dt=dt)
-    xs = np.linspace(*ref.window, 4001)
-    ex = st.exact_fields(ref, xs, ref.t_end)
-    scales = {k: float(np.ptp(np.asarray(ex[k]))) or 1.0 for k in FIELDS}
     extra = 8
     rollout = PipeRollout(
         cfg=ref,
@@ -1192,7 +1197,7 @@ def prepare_pipe(
         base=params,
         n_steps=n_steps,
         chunk=chunk or max(1, round(math.sqrt(n_steps))),
-        scales=scales,
+        scales=_exact_scales(ref),
         dt_grad=dt_grad,
         pipe=pipe,
     )
@@ -1285,8 +1290,8 @@ def calibrate_pipe_wall(
 
     def measure(values: dict) -> dict:
         p, c = final(rollout.base._replace(**values))
-        core = np.asarray(p.mobile) & (np.hypot(*np.asarray(p.x)[:, :2].T) < pipe.radius / 2)
-        finals.append({"x": np.asarray(p.x), "rho": np.asarray(p.rho), "mobile": core})
+        finals.append({"x": np.asarray(p.x), "rho": np.asarray(p.rho),
+                       "mobile": np.asarray(rollout.core(p))})  # fmt: skip
         valid = bool(rollout.valid(c))
         return {k: float(v) if valid else float("nan") for k, v in rollout._l1_of(p).items()}
 
